@@ -73,7 +73,7 @@ def run_codec(frames: int, batch: int, codec: Codec) -> float:
         for k in range(frames // batch):
             for i in range(batch):
                 send(a, codec.encode("FORCE_ERROR", k * 0.001, ch0_v=2.7, ch1_v=-0.5,
-                                     ch2_v=0.0, seq=i))  # fmt: skip
+                                     ch2_v=0.0))  # fmt: skip
             for msg in drain(b):
                 codec.decode(msg)
                 got += 1
@@ -91,7 +91,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     codec = Codec()
-    msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=-0.5, ch2_v=0.0, seq=1)
+    msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=-0.5, ch2_v=0.0)
     print(
         f"python-can {can.__version__}, virtual bus, {args.frames} frames, best of {args.repeats}"
     )

@@ -64,7 +64,7 @@ def frame_floor_s_per_sim_s(adc_hz: float = 200.0) -> float:
     try:
         t0 = time.perf_counter()
         for i in range(n):
-            sig = codec.clamp("FORCE_ERROR", ch0_v=2.7, ch1_v=0.0, ch2_v=0.0, seq=i % 65536)
+            sig = codec.clamp("FORCE_ERROR", ch0_v=2.7, ch1_v=0.0, ch2_v=0.0)
             a.send(codec.encode("FORCE_ERROR", i * 0.005, **sig))
             for msg in drain(b):
                 codec.decode(msg)
@@ -90,7 +90,7 @@ def main() -> int:
         f"through cantools and python-can virtual alone: at most {1 / floor:.0f}x real time on this stack"
     )
     codec = Codec()
-    msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=-0.5, ch2_v=0.0, seq=1)
+    msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=-0.5, ch2_v=0.0)
     raw = layer = 0.0
     for _ in range(5):
         raw = max(raw, run_raw(30_000, 3, msg))

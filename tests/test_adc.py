@@ -14,7 +14,7 @@ def adc():
 
 def feed(adc, *volts):
     v = list(volts) + [0.0] * (3 - len(volts))
-    adc.on_frame("FORCE_ERROR", {"ch0_v": v[0], "ch1_v": v[1], "ch2_v": v[2], "seq": 0})
+    adc.on_frame("FORCE_ERROR", {"ch0_v": v[0], "ch1_v": v[1], "ch2_v": v[2]})
 
 
 def test_zero_volts_is_the_calibrated_code_128(adc):
@@ -54,7 +54,7 @@ def test_the_latest_frame_wins_and_other_frames_are_ignored(adc):
 
 def test_on_message_decodes_a_force_error_frame(adc):
     codec = adc.codec
-    adc.on_message(codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=0.0, ch2_v=0.0, seq=1))
+    adc.on_message(codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=0.0, ch2_v=0.0))
     assert adc.convert(0.0, 0) == 196
 
 

@@ -42,11 +42,11 @@ def test_tool_position_round_trips_to_one_micrometre(codec, pos):
 
 def test_force_error_round_trips_to_half_a_millivolt(codec):
     for v in (2.7, -2.7, 0.00025, -16.384, 16.3835, 1.23456):
-        msg = codec.encode("FORCE_ERROR", 0.005, ch0_v=v, ch1_v=-v / 2, ch2_v=0.0, seq=65535)
+        msg = codec.encode("FORCE_ERROR", 0.005, ch0_v=v, ch1_v=-v / 2, ch2_v=0.0)
         _, sig = codec.decode(msg)
         assert abs(sig["ch0_v"] - v) <= 0.25e-3 + 1e-12
         assert abs(sig["ch1_v"] + v / 2) <= 0.25e-3 + 1e-12
-        assert sig["seq"] == 65535
+        assert set(sig) == {"ch0_v", "ch1_v", "ch2_v"}  # no counter: the latest value is all the ADC needs
 
 
 def test_rig_status_force_and_handle_round_trip(codec):
@@ -86,15 +86,15 @@ def test_rig_fault_and_sim_sync_round_trip(codec):
 
 def test_encode_names_the_missing_or_out_of_range_signal(codec):
     with pytest.raises(FrameError, match="ch1_v"):
-        codec.encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch2_v=0.0, seq=0)
+        codec.encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch2_v=0.0)
     with pytest.raises(FrameError, match="FORCE_ERROR"):
-        codec.encode("FORCE_ERROR", 0.0, ch0_v=99.0, ch1_v=0.0, ch2_v=0.0, seq=0)
+        codec.encode("FORCE_ERROR", 0.0, ch0_v=99.0, ch1_v=0.0, ch2_v=0.0)
     with pytest.raises(FrameError, match="NO_SUCH"):
         codec.encode("NO_SUCH", 0.0)
 
 
 def test_clamp_brings_values_into_range(codec):
-    sig = codec.clamp("FORCE_ERROR", ch0_v=99.0, ch1_v=-99.0, ch2_v=float("nan"), seq=1)
+    sig = codec.clamp("FORCE_ERROR", ch0_v=99.0, ch1_v=-99.0, ch2_v=float("nan"))
     msg = codec.encode("FORCE_ERROR", 0.0, **sig)
     _, s = codec.decode(msg)
     assert s["ch0_v"] == pytest.approx(16.3835)
@@ -131,3 +131,53 @@ def test_frame_error_carries_the_can_id(codec):
     with pytest.raises(FrameError) as info:
         codec.decode(can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False))
     assert info.value.frame_id == 0x123
+
+
+def test_memoised_payloads_are_what_cantools_encodes(codec, monkeypatch):
+    """The payload memo returns cantools' bytes for every value, on a miss and on a hit."""
+    message = codec.db.get_message_by_name("FORCE_ERROR")
+    for v in (2.7, 2.70001, 2.7, -0.00024, -0.00026, 16.3835, 2.7):
+        for _ in range(2):
+            msg = codec.encode("FORCE_ERROR", 0.1, ch0_v=v, ch1_v=0.0, ch2_v=-v / 3)
+            want = message.encode({"ch0_v": v, "ch1_v": 0.0, "ch2_v": -v / 3}, scaling=True, strict=True)
+            assert bytes(msg.data) == want
+    monkeypatch.setattr("valemu.bus.codec._MEMO_LIMIT", 16)
+    for seq in range(300):  # far past the memo's size for one frame: it starts again, results unchanged
+        xy = codec.encode("TOOL_POS_XY", 0.0, x_m=seq * 1e-6, y_m=0.5, seq=seq % 256)
+        want = codec.db.get_message_by_name("TOOL_POS_XY").encode({"x_m": seq * 1e-6, "y_m": 0.5, "seq": seq % 256})
+        assert bytes(xy.data) == want
+    assert len(codec._plans["TOOL_POS_XY"].payloads) <= 16
+
+
+def test_encode_clamped_is_encode_of_clamp(codec):
+    for sig in ({"ch0_v": 99.0, "ch1_v": -99.0, "ch2_v": float("nan")}, {"ch0_v": 1.0, "ch1_v": 0.5, "ch2_v": -0.25}):
+        a = codec.encode_clamped("FORCE_ERROR", 0.2, **sig)
+        b = codec.encode("FORCE_ERROR", 0.2, **codec.clamp("FORCE_ERROR", **sig))
+        assert bytes(a.data) == bytes(b.data) and a.timestamp == b.timestamp == 0.2
+    with pytest.raises(FrameError, match="missing"):
+        codec.encode_clamped("FORCE_ERROR", 0.0, ch0_v=1.0)
+    with pytest.raises(FrameError, match="ch1_v"):
+        codec.encode_clamped("FORCE_ERROR", 0.0, ch0_v=1.0, ch1_v="x", ch2_v=0.0)
+
+
+def test_decode_memo_returns_the_same_signals_and_still_rejects_bad_frames(codec):
+    msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=1.5, ch1_v=0.0, ch2_v=0.0)
+    first = codec.decode(msg)
+    again = codec.decode(can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False, data=bytes(msg.data)))
+    assert first == again and first[1]["ch0_v"] == pytest.approx(1.5)
+    with pytest.raises(FrameError, match="extended"):
+        codec.decode(can.Message(arbitration_id=msg.arbitration_id, is_extended_id=True, data=bytes(msg.data)))
+    with pytest.raises(FrameError, match="data bytes"):
+        codec.decode(can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False, data=bytes(msg.data[:7])))
+
+
+def test_frames_copy_like_can_messages(codec):
+    """python-can's virtual bus deep-copies each frame per receiver: the copy must be a true copy."""
+    import copy
+
+    msg = codec.encode("FORCE_ERROR", 0.125, ch0_v=-1.0, ch1_v=0.0, ch2_v=0.0)
+    dup = copy.deepcopy(msg)
+    assert dup is not msg and dup.data is not msg.data and isinstance(dup, can.Message)
+    assert dup.equals(msg, timestamp_delta=None) and dup.timestamp == 0.125 and dup.dlc == 8
+    dup.data[0] ^= 0xFF
+    assert dup.data != msg.data

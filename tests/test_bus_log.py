@@ -19,7 +19,7 @@ def _exchange(log_path, channel):
             for m in tool_pose_frames(codec, t, tick, (0.5, 0.0, 0.3 - tick * 0.001)):
                 send(ctrl, m, log)
             drain(rig)
-            send(rig, codec.encode("FORCE_ERROR", t, ch0_v=2.7, ch1_v=0, ch2_v=0, seq=tick))
+            send(rig, codec.encode("FORCE_ERROR", t, ch0_v=2.7, ch1_v=0, ch2_v=0))
             drain(ctrl, log)
     finally:
         log.close()

@@ -16,7 +16,7 @@ def test_virtual_buses_on_one_channel_exchange_frames_keeping_the_sender_timesta
     a = open_bus("virtual:test_open_virtual")
     b = open_bus("virtual:test_open_virtual")
     try:
-        send(a, codec.encode("FORCE_ERROR", 0.125, ch0_v=1.0, ch1_v=0.0, ch2_v=0.0, seq=1))
+        send(a, codec.encode("FORCE_ERROR", 0.125, ch0_v=1.0, ch1_v=0.0, ch2_v=0.0))
         frames = drain(b)
         assert len(frames) == 1
         assert frames[0].timestamp == 0.125
@@ -34,8 +34,8 @@ def test_drain_returns_every_queued_frame_in_order():
     b = open_bus("virtual:test_drain_order")
     try:
         for i in range(50):
-            a.send(codec.encode("FORCE_ERROR", i * 0.001, ch0_v=0.0, ch1_v=0.0, ch2_v=0.0, seq=i))
-        got = [codec.decode(m)[1]["seq"] for m in drain(b)]
+            a.send(codec.encode("FORCE_ERROR", i * 0.001, ch0_v=i * 0.01, ch1_v=0.0, ch2_v=0.0))
+        got = [round(codec.decode(m)[1]["ch0_v"] / 0.01) for m in drain(b)]
         assert got == list(range(50))
     finally:
         a.shutdown()
@@ -57,7 +57,7 @@ def test_remote_buses_through_a_hub_on_loopback_exchange_frames():
             assert name == "OPERATOR_CMD" and sig["toggle_z"] == 1
             assert sig["handle_z_n"] == pytest.approx(2.5)
             assert msg.timestamp == pytest.approx(1.5)
-            b.send(codec.encode("FORCE_ERROR", 2.0, ch0_v=-1.0, ch1_v=0.0, ch2_v=0.0, seq=9))
+            b.send(codec.encode("FORCE_ERROR", 2.0, ch0_v=-1.0, ch1_v=0.0, ch2_v=0.0))
             back = a.recv(timeout=5.0)
             assert back is not None and codec.decode(back)[0] == "FORCE_ERROR"
         finally:
@@ -81,7 +81,7 @@ def test_socketcan_vcan0_exchanges_frames():
     a = open_bus("socketcan:vcan0")
     b = open_bus("socketcan:vcan0")
     try:
-        a.send(codec.encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch1_v=0.0, ch2_v=0.0, seq=1))
+        a.send(codec.encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch1_v=0.0, ch2_v=0.0))
         msg = b.recv(timeout=2.0)
         assert msg is not None and codec.decode(msg)[0] == "FORCE_ERROR"
     finally:

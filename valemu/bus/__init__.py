@@ -5,7 +5,7 @@ encoded and decoded by `Codec` from ``devices/force_override.dbc``. The layer
 knows nothing of robots or VAL II.
 """
 
-from valemu.bus.codec import DEFAULT_DBC, Codec, FrameError
+from valemu.bus.codec import DEFAULT_DBC, Codec, Frame, FrameError
 from valemu.bus.frames import (
     SOURCE_CONTROLLER,
     SOURCE_RIG,
@@ -23,6 +23,7 @@ __all__ = [
     "SOURCE_RIG",
     "CanLog",
     "Codec",
+    "Frame",
     "FrameError",
     "Hub",
     "drain",

@@ -3,6 +3,13 @@
 Decoding never lets a malformed frame escape as a traceback: an unknown id, an
 error or remote frame, a wrong length or a payload cantools rejects all raise
 `FrameError`, which a node turns into a fault.
+
+Both directions are memoised: a frame's payload is a pure function of its raw
+signal values (cantools' own physical-to-raw conversion), and its signals a
+pure function of its payload, so each distinct payload goes through cantools
+once. The rig's force error takes a few dozen distinct values while the tool
+stands still, which is most of a run. Decoded signal dicts are shared between
+callers and must not be modified.
 """
 
 from __future__ import annotations
@@ -27,6 +34,72 @@ class FrameError(ValemuError):
         super().__init__(message)
 
 
+_MEMO_LIMIT = 4096  # distinct payloads kept per frame; the memo starts again past this
+
+
+class Frame(can.Message):
+    """A `can.Message` that copies cheaply: what `Codec.encode` returns.
+
+    python-can's virtual bus deep-copies every frame for every receiver;
+    `can.Message.__deepcopy__` goes through the full constructor and a
+    generic deep copy of the payload. This one copies the fields and the
+    payload directly, with the same result (a new object, a new bytearray).
+    """
+
+    __slots__ = ()
+
+    @classmethod
+    def make(cls, timestamp: float, arbitration_id: int, is_extended_id: bool, data: bytes) -> Frame:
+        f = object.__new__(cls)
+        f.timestamp = timestamp
+        f.arbitration_id = arbitration_id
+        f.is_extended_id = is_extended_id
+        f.is_remote_frame = False
+        f.is_error_frame = False
+        f.channel = None
+        f.dlc = len(data)
+        f.data = bytearray(data)
+        f.is_fd = False
+        f.is_rx = False
+        f.bitrate_switch = False
+        f.error_state_indicator = False
+        return f
+
+    def __deepcopy__(self, memo) -> Frame:
+        f = object.__new__(Frame)
+        f.timestamp = self.timestamp
+        f.arbitration_id = self.arbitration_id
+        f.is_extended_id = self.is_extended_id
+        f.is_remote_frame = self.is_remote_frame
+        f.is_error_frame = self.is_error_frame
+        f.channel = self.channel
+        f.dlc = self.dlc
+        f.data = bytearray(self.data)
+        f.is_fd = self.is_fd
+        f.is_rx = self.is_rx
+        f.bitrate_switch = self.bitrate_switch
+        f.error_state_indicator = self.error_state_indicator
+        return f
+
+
+class _Plan:
+    """What encoding and decoding one DBC message needs, looked up once."""
+
+    __slots__ = ("message", "name", "names", "conversions", "ranges", "frame_id", "is_extended", "length",
+                 "payloads")  # fmt: skip
+
+    def __init__(self, message, ranges: dict[str, tuple[float, float]]):
+        self.message = message
+        self.name = message.name
+        self.names = tuple(s.name for s in message.signals)
+        self.conversions = tuple(s.conversion for s in message.signals)
+        self.ranges = ranges
+        self.frame_id = message.frame_id
+        self.is_extended = message.is_extended_frame
+        self.length = message.length
+        self.payloads: dict[tuple, bytes] = {}
+
+
 class Codec:
     """Encode and decode the frames of one DBC file."""
 
@@ -41,6 +114,8 @@ class Codec:
         self._by_name = {m.name: m for m in self.db.messages}
         self._by_id = {(m.frame_id, m.is_extended_frame): m for m in self.db.messages}
         self._ranges = {m.name: self._signal_ranges(m) for m in self.db.messages}
+        self._plans = {m.name: _Plan(m, self._ranges[m.name]) for m in self.db.messages}
+        self._decoded: dict[tuple[int, bool, bytes], tuple[str, dict[str, float | int]]] = {}
 
     def _signal_ranges(self, message) -> dict[str, tuple[float, float]]:
         """Each signal's [min, max]: the DBC's, which must lie inside what its bits can hold."""
@@ -71,16 +146,17 @@ class Codec:
         return [s.name for s in self._message(frame_name).signals]
 
     def _message(self, frame_name: str):
+        return self._plan(frame_name).message
+
+    def _plan(self, frame_name: str) -> _Plan:
         try:
-            return self._by_name[frame_name]
+            return self._plans[frame_name]
         except KeyError:
             raise FrameError(f"no frame {frame_name!r} in {self.dbc_path.name}") from None
 
     def clamp(self, frame_name: str, **signals: float) -> dict[str, float]:
         """`signals` with every value clamped into its signal's range (NaN becomes 0)."""
-        ranges = self._ranges.get(frame_name)
-        if ranges is None:
-            self._message(frame_name)
+        ranges = self._plan(frame_name).ranges
         out: dict[str, float] = {}
         for name, value in signals.items():
             lo, hi = ranges.get(name, (None, None))
@@ -93,21 +169,23 @@ class Codec:
             out[name] = value
         return out
 
-    def encode(self, frame_name: str, t_s: float | None = None, **signals: Any) -> can.Message:
+    def encode(self, frame_name: str, t_s: float | None = None, **signals: Any) -> Frame:
         """The frame `frame_name` carrying `signals`, timestamped `t_s` (0.0 when None).
 
         Strict: every signal must be given and in range, else `FrameError`.
         """
-        message = self._message(frame_name)
-        ranges = self._ranges[frame_name]
+        plan = self._plan(frame_name)
+        ranges = plan.ranges
         if signals.keys() != ranges.keys():
             missing = sorted(ranges.keys() - signals.keys())
             extra = sorted(signals.keys() - ranges.keys())
             what = f"missing signal(s) {missing}" if missing else f"unknown signal(s) {extra}"
-            raise FrameError(f"cannot encode {frame_name}: {what}", message.frame_id)
+            raise FrameError(f"cannot encode {frame_name}: {what}", plan.frame_id)
         # The range check cantools' strict mode makes, at a third of its cost; the DBC's
         # ranges lie inside every signal's raw range, so non-strict encoding cannot wrap.
-        for name, value in signals.items():
+        values = []
+        for name in plan.names:
+            value = signals[name]
             lo, hi = ranges[name]
             try:
                 ok = lo <= value <= hi
@@ -116,36 +194,69 @@ class Codec:
             if not ok:
                 raise FrameError(
                     f"cannot encode {frame_name}: {name}={value!r} outside [{lo}, {hi}]",
-                    message.frame_id,
+                    plan.frame_id,
                 )
+            values.append(value)
+        return self._frame(plan, t_s, values)
+
+    def encode_clamped(self, frame_name: str, t_s: float | None = None, **signals: float) -> Frame:
+        """`encode` of `clamp`: what a device sends when a value may be off the wire's scale."""
+        plan = self._plan(frame_name)
+        ranges = plan.ranges
+        if signals.keys() != ranges.keys():
+            return self.encode(frame_name, t_s, **signals)  # names the missing or unknown signal
+        values = []
         try:
-            data = message.encode(signals, scaling=True, strict=False)
+            for name in plan.names:
+                value = signals[name]
+                lo, hi = ranges[name]
+                if value != value:  # NaN
+                    value = 0.0
+                values.append(lo if value < lo else hi if value > hi else value)
+        except TypeError:
+            return self.encode(frame_name, t_s, **signals)  # names the value that is not a number
+        return self._frame(plan, t_s, values)
+
+    def _frame(self, plan: _Plan, t_s: float | None, values: list) -> Frame:
+        try:
+            raw = tuple([conv.numeric_scaled_to_raw(v) for conv, v in zip(plan.conversions, values)])
         except Exception as exc:
-            raise FrameError(f"cannot encode {frame_name}: {exc}", message.frame_id) from exc
-        return can.Message(
-            timestamp=0.0 if t_s is None else float(t_s),
-            arbitration_id=message.frame_id,
-            is_extended_id=message.is_extended_frame,
-            data=data,
-            is_rx=False,
-        )
+            raise FrameError(f"cannot encode {plan.name}: {exc}", plan.frame_id) from exc
+        payloads = plan.payloads
+        data = payloads.get(raw)
+        if data is None:
+            try:
+                data = bytes(plan.message.encode(dict(zip(plan.names, raw)), scaling=False, strict=False))
+            except Exception as exc:
+                raise FrameError(f"cannot encode {plan.name}: {exc}", plan.frame_id) from exc
+            if len(payloads) >= _MEMO_LIMIT:
+                payloads.clear()
+            payloads[raw] = data
+        return Frame.make(0.0 if t_s is None else float(t_s), plan.frame_id, plan.is_extended, data)
 
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float | int]]:
-        """(frame name, signals) of `msg`; `FrameError` for anything not a valid DBC frame."""
-        frame_id = getattr(msg, "arbitration_id", None)
+        """(frame name, signals) of `msg`; `FrameError` for anything not a valid DBC frame.
+
+        The signals dict is shared with every other decode of the same payload: read it only.
+        """
         if not isinstance(msg, can.Message):
             raise FrameError(f"not a CAN message: {type(msg).__name__}")
+        frame_id = msg.arbitration_id
         if msg.is_error_frame:
             raise FrameError("CAN error frame received", frame_id)
         if msg.is_remote_frame:
             raise FrameError(f"remote frame for id 0x{frame_id:X}: not used by valemu", frame_id)
-        message = self._by_id.get((frame_id, bool(msg.is_extended_id)))
+        key = (frame_id, bool(msg.is_extended_id), bytes(msg.data))
+        hit = self._decoded.get(key)
+        if hit is not None:
+            return hit
+        message = self._by_id.get(key[:2])
         if message is None:
             kind = "extended" if msg.is_extended_id else "standard"
             raise FrameError(
                 f"unknown CAN id 0x{frame_id:X} ({kind}) for {self.dbc_path.name}", frame_id
             )
-        data = bytes(msg.data)
+        data = key[2]
         if len(data) != message.length:
             raise FrameError(
                 f"{message.name} (0x{frame_id:X}) has {len(data)} data bytes, "
@@ -158,4 +269,7 @@ class Codec:
             raise FrameError(
                 f"cannot decode {message.name} (0x{frame_id:X}): {exc}", frame_id
             ) from exc
-        return message.name, signals
+        if len(self._decoded) >= _MEMO_LIMIT:
+            self._decoded.clear()
+        hit = self._decoded[key] = (message.name, signals)
+        return hit

@@ -16,7 +16,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import can
-import numpy as np
 
 from valemu.bus import (
     DEFAULT_DBC,
@@ -55,12 +54,12 @@ class RigNode:
         status = rig.params.status_period_s if status_period_s is None else status_period_s
         self.status_every = max(1, round(status / self.period_s))
         self.log = log
-        self.tool_pos_m: np.ndarray | None = None
+        self.tool_pos_m: tuple[float, float, float] | None = None
         self.controller_time_s: float | None = None
         self._pending_xy: tuple[int, float, float] | None = None
         self._active_fault = FaultCode.NONE
         self._polls = 0
-        self._seq = {"FORCE_ERROR": 0, "RIG_STATUS": 0, "RIG_FORCE": 0, "RIG_FAULT": 0}
+        self._seq = {"RIG_STATUS": 0, "RIG_FORCE": 0, "RIG_FAULT": 0}
         self.frame_faults: list[RigFault] = []
         self.unpaired_pose_frames = 0
         self.last_output: RigOutput | None = None
@@ -79,7 +78,7 @@ class RigNode:
         elif name == "TOOL_POS_Z":
             xy = self._pending_xy
             if xy is not None and xy[0] == int(sig["seq"]):
-                self.tool_pos_m = np.array([xy[1], xy[2], sig["z_m"]])
+                self.tool_pos_m = (xy[1], xy[2], sig["z_m"])
                 self._pending_xy = None
             else:
                 self.unpaired_pose_frames += 1
@@ -104,7 +103,7 @@ class RigNode:
 
     # out -----------------------------------------------------------------------
     def _send(self, name: str, t_s: float, **signals) -> None:
-        msg = self.codec.encode(name, t_s, **self.codec.clamp(name, **signals))
+        msg = self.codec.encode_clamped(name, t_s, **signals)
         self.bus.send(msg)
         if self.log is not None:
             self.log.sent(msg)
@@ -131,12 +130,8 @@ class RigNode:
             self._handle(t_s, msg)
         out = self.rig.update(t_s, self.tool_pos_m)
         self.last_output = out
-        e = np.zeros(3)
-        e[: out.force_error_v.size] = out.force_error_v
-        self._send(
-            "FORCE_ERROR", t_s, ch0_v=e[0], ch1_v=e[1], ch2_v=e[2],
-            seq=self._next_seq("FORCE_ERROR", 16),
-        )  # fmt: skip
+        e = out.error_v + (0.0, 0.0)
+        self._send("FORCE_ERROR", t_s, ch0_v=e[0], ch1_v=e[1], ch2_v=e[2])
         code = FaultCode.NONE if out.fault is None else out.fault.code
         if code != self._active_fault:
             self._active_fault = code
@@ -164,7 +159,7 @@ class RigNode:
             sim_time_s=wrap_time(max(0.0, t_s), RIG_STATUS_TIME_WRAP_S, 1e-3),
             **toggles,
         )
-        f = out.contact_force_n
+        f = out.force_xyz_n
         self._send("RIG_FORCE", t_s, force_x_n=f[0], force_y_n=f[1], force_z_n=f[2], seq=seq % 16)
         self._send("RIG_HANDLE", t_s, seq=seq % 16, **handles)
 

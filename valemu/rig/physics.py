@@ -21,6 +21,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -44,15 +45,31 @@ class RigFault:
     frame_id: int | None = None
 
 
-@dataclass(frozen=True)
-class RigOutput:
+class RigOutput(NamedTuple):
+    """One update's result; the tuples are what the node sends, the arrays are for analysis."""
+
     t_s: float
-    force_error_v: np.ndarray  # per channel
-    contact_force_n: np.ndarray  # world x, y, z: force the tool exerts on the constraint
-    channel_force_n: np.ndarray  # contact force along each channel axis
+    error_v: tuple[float, ...]  # force error per channel
+    force_xyz_n: tuple[float, float, float]  # world x, y, z: force the tool exerts on the constraint
+    force_ch_n: tuple[float, ...]  # contact force along each channel axis
     plate_deflection_m: float
     in_contact: bool
     fault: RigFault | None
+
+    @property
+    def force_error_v(self) -> np.ndarray:
+        return np.array(self.error_v)
+
+    @property
+    def contact_force_n(self) -> np.ndarray:
+        return np.array(self.force_xyz_n)
+
+    @property
+    def channel_force_n(self) -> np.ndarray:
+        return np.array(self.force_ch_n)
+
+
+_NOISE_BLOCK = 256  # noise rows drawn at once: the same stream as one draw per update, at a tenth of the cost
 
 
 class Rig:
@@ -79,6 +96,8 @@ class Rig:
         self.mass_velocity_m_per_s = 0.0
         self._mass_steps = 0
         self._tool = None
+        self._noise: list[list[float]] = []
+        self._noise_next = 0
         self.last_output: RigOutput | None = None
 
     # operator -----------------------------------------------------------------
@@ -146,8 +165,18 @@ class Rig:
         deflection = 0.0 if math.isinf(k_c) else math.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2) / k_c
         return force, deflection, True
 
-    def update(self, t_s: float, tool_pos_m: np.ndarray | None) -> RigOutput:
-        """Advance to `t_s`; `tool_pos_m` None means no pose known yet (no contact)."""
+    def _noise_row(self) -> list[float]:
+        """This update's noise per channel; rows come from blocks drawn in advance, in order."""
+        i = self._noise_next
+        if i == len(self._noise):
+            p = self.params
+            self._noise = self.rng.normal(0.0, p.noise_v_rms, (_NOISE_BLOCK, p.dof)).tolist()
+            i = 0
+        self._noise_next = i + 1
+        return self._noise[i]
+
+    def update(self, t_s: float, tool_pos_m) -> RigOutput:
+        """Advance to `t_s`; `tool_pos_m` (x, y, z) None means no pose known yet (no contact)."""
         p = self.params
         tool = None if tool_pos_m is None else (float(tool_pos_m[0]), float(tool_pos_m[1]), float(tool_pos_m[2]))
         if p.constraint.kind == "floating_mass":
@@ -159,29 +188,22 @@ class Rig:
         sat = p.gauge_saturation_v
         rail = p.output_saturation_v
         k_t, k_h = p.tool_gauge_gain_v_per_n, p.handle_gauge_gain_v_per_n
-        noise = self.rng.normal(0.0, p.noise_v_rms, p.dof).tolist() if p.noise_v_rms > 0 else [0.0] * p.dof
+        noise = self._noise_row() if p.noise_v_rms > 0 else [0.0] * p.dof
         offset = p.offset_v + p.drift_v_per_s * t_s
         toggle_v = p.toggle_v
+        toggle, handle = self.toggle, self.handle_force_n
         channel_force, tool_raw, handle_raw, error = [], [], [], []
         for i, axis in enumerate(self._axes_t):
             fc = force[0] * axis[0] + force[1] * axis[1] + force[2] * axis[2]
             tg = k_t * fc
-            hg = k_h * float(self.handle_force_n[i])
-            e = toggle_v * int(self.toggle[i]) + min(max(hg, -sat), sat) - min(max(tg, -sat), sat) + offset + noise[i]
+            hg = k_h * float(handle[i])
+            e = toggle_v * int(toggle[i]) + min(max(hg, -sat), sat) - min(max(tg, -sat), sat) + offset + noise[i]
             channel_force.append(fc)
             tool_raw.append(tg)
             handle_raw.append(hg)
             error.append(min(max(e, -rail), rail))
         fault = self._fault(force, tool_raw, handle_raw)
-        out = RigOutput(
-            t_s=t_s,
-            force_error_v=np.array(error),
-            contact_force_n=np.array(force),
-            channel_force_n=np.array(channel_force),
-            plate_deflection_m=deflection,
-            in_contact=in_contact,
-            fault=fault,
-        )
+        out = RigOutput(t_s, tuple(error), force, tuple(channel_force), deflection, in_contact, fault)
         self.last_output = out
         return out
 

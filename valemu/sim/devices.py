@@ -110,7 +110,7 @@ class ControllerPort:
     def _operator(self, t: int) -> None:
         sig = operator_cmd_signals(self._op_seq, self._toggle, self._handle)
         self._op_seq += 1
-        self._send(self.codec.encode("OPERATOR_CMD", t / 1e9, **self.codec.clamp("OPERATOR_CMD", **sig)))
+        self._send(self.codec.encode_clamped("OPERATOR_CMD", t / 1e9, **sig))
 
     def _axes(self, values: tuple) -> list:
         dof = self.rig_params.dof if self.rig_params is not None else 3
