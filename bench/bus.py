@@ -2,9 +2,11 @@
 
 Peers, all on the in-process `virtual` interface, one thread:
 
-- raw:       python-can `Bus.send` + `Bus.recv(timeout=0)` for each frame sent
-- transport: valemu `send` + `drain` (recv until None, so one extra empty recv per drain)
-- codec:     `Codec.encode` + `send` + `drain` + `Codec.decode`
+- raw:       python-can `Bus.send` + `Bus.recv(timeout=0)` for each frame sent, of a
+             plain `can.Message` (what any python-can user sends)
+- transport: valemu `send` + `drain` of the `valemu.bus.Frame` the codec makes
+- codec:     `Codec.encode` + `send` + `drain` + `Codec.decode`, the voltage wandering
+             over 41 half-millivolt steps as the rig's noise does
 
 Each is timed in lockstep batches of B frames (send B, then drain), best of
 several repeats. Prints frames/s and the ratio to raw; exits 0.
@@ -32,8 +34,15 @@ def _pair(name: str, via_valemu: bool):
     return mk(), mk()
 
 
+def plain(msg: can.Message) -> can.Message:
+    """`msg` as a plain `can.Message`, deep-copied the way python-can does by default."""
+    return can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+                       is_extended_id=msg.is_extended_id, data=bytes(msg.data), is_rx=False)  # fmt: skip
+
+
 def run_raw(frames: int, batch: int, msg: can.Message) -> float:
     a, b = _pair("bench_raw", False)
+    msg = plain(msg)
     try:
         t0 = time.perf_counter()
         for _ in range(frames // batch):
@@ -72,7 +81,8 @@ def run_codec(frames: int, batch: int, codec: Codec) -> float:
         t0 = time.perf_counter()
         for k in range(frames // batch):
             for i in range(batch):
-                send(a, codec.encode("FORCE_ERROR", k * 0.001, ch0_v=2.7, ch1_v=-0.5,
+                noise_v = 0.0005 * ((k * batch + i) * 17 % 41 - 20)
+                send(a, codec.encode("FORCE_ERROR", k * 0.001, ch0_v=2.7 + noise_v, ch1_v=-0.5,
                                      ch2_v=0.0))  # fmt: skip
             for msg in drain(b):
                 codec.decode(msg)
