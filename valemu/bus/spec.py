@@ -84,9 +84,11 @@ def drain(bus: can.BusABC, log: CanLog | None = None) -> list[can.Message]:
     recv = bus.recv
     rx_queue = getattr(bus, "queue", None) if isinstance(bus, VirtualBus) else None
     if rx_queue is not None:
-        # One thread feeds the virtual bus, so the queue's size is exact: skip the
-        # final empty recv, which costs as much as a full one (queue.Empty raised).
-        while rx_queue.qsize():
+        # One thread feeds the virtual bus, so what is queued is exact: skip the final
+        # empty recv, which costs as much as a full one (queue.Empty raised). The deque
+        # itself is read, not qsize(), which takes the queue's lock.
+        pending = rx_queue.queue
+        while pending:
             msg = recv(timeout=0)
             if msg is None:
                 break

@@ -67,12 +67,13 @@ class SignalBank:
         """BITS(first, n): n signals from `first` (least significant bit)."""
         if not 1 <= count <= 32:
             raise ValError(INVALID_ARGUMENT, f"BITS of {count} signals")
-        state = self.state
+        kinds = self._kind
+        if first < 1 or first + count > len(kinds) or None in kinds[first : first + count]:
+            for n in range(first, first + count):
+                self._check(n)  # names the first signal that is not there
         value = 0
-        for i in range(count):
-            n = first + i
-            self._check(n)
-            if state[n]:
+        for i, on in enumerate(self.state[first : first + count]):
+            if on:
                 value |= 1 << i
         return value
 

@@ -79,8 +79,8 @@ class Rig:
         self.params = params
         self.rng = np.random.default_rng(seed)
         self.channel_axes = np.array(params.channel_axes, dtype=float)
-        self.toggle = np.zeros(params.dof, dtype=int)
-        self.handle_force_n = np.zeros(params.dof)
+        self.toggle = [0] * params.dof  # per channel: -1, 0, +1
+        self.handle_force_n = [0.0] * params.dof
         c = params.constraint
         self._p0 = np.array(c.position_m, dtype=float)
         self._n = np.array(c.normal, dtype=float)
@@ -192,17 +192,22 @@ class Rig:
         offset = p.offset_v + p.drift_v_per_s * t_s
         toggle_v = p.toggle_v
         toggle, handle = self.toggle, self.handle_force_n
-        channel_force, tool_raw, handle_raw, error = [], [], [], []
+        fx, fy, fz = force
+        channel_force, error = [], []
+        saturated = False
         for i, axis in enumerate(self._axes_t):
-            fc = force[0] * axis[0] + force[1] * axis[1] + force[2] * axis[2]
+            fc = fx * axis[0] + fy * axis[1] + fz * axis[2]
             tg = k_t * fc
-            hg = k_h * float(handle[i])
-            e = toggle_v * int(toggle[i]) + min(max(hg, -sat), sat) - min(max(tg, -sat), sat) + offset + noise[i]
+            hg = k_h * handle[i]
+            if tg > sat or tg < -sat or hg > sat or hg < -sat:
+                saturated = True
+                tg, hg = min(max(tg, -sat), sat), min(max(hg, -sat), sat)
+            e = toggle_v * toggle[i] + hg - tg + offset + noise[i]
             channel_force.append(fc)
-            tool_raw.append(tg)
-            handle_raw.append(hg)
-            error.append(min(max(e, -rail), rail))
-        fault = self._fault(force, tool_raw, handle_raw)
+            error.append(rail if e > rail else -rail if e < -rail else e)
+        fault = None
+        if saturated or fx * fx + fy * fy + fz * fz > p.force_rating_n**2:
+            fault = self._fault(force, [k_t * f for f in channel_force], [k_h * h for h in handle])
         out = RigOutput(t_s, tuple(error), force, tuple(channel_force), deflection, in_contact, fault)
         self.last_output = out
         return out
