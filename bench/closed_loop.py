@@ -23,6 +23,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.dirname(HERE))
 
+import can  # noqa: E402
 from bus import run_raw, run_transport  # noqa: E402
 
 from valemu.bus import Codec  # noqa: E402
@@ -32,7 +33,8 @@ from valemu.sim.bench import ROOT  # noqa: E402
 from valemu.sim.session import RunOptions, Session  # noqa: E402
 
 
-def realtime_factor(trace: bool) -> tuple[float, float]:
+def realtime_factor(trace: bool) -> tuple[float, float, Codec]:
+    """(simulated s, best wall s of 3, the run's codec with its frame counts)."""
     module = load_file(os.path.join(ROOT, "programs", "force_override.v2"))
     bench = load_bench(None)
     scenario = load_scenario(os.path.join(ROOT, "programs", "force_override.scenario.toml"))
@@ -44,50 +46,74 @@ def realtime_factor(trace: bool) -> tuple[float, float]:
             t0 = time.perf_counter()
             result = session.run()
             best = min(best, time.perf_counter() - t0)
-    return result.t_end_s, best
+    return result.t_end_s, best, session.devices["adc"].codec
 
 
-def frame_floor_s_per_sim_s(adc_hz: float = 200.0) -> float:
-    """What the FORCE_ERROR frames of one simulated second cost by themselves.
+def _per_call_s(fn, n: int) -> float:
+    t0 = time.perf_counter()
+    for i in range(n):
+        fn(i)
+    return (time.perf_counter() - t0) / n
 
-    The rig must send one per conversion (200 Hz in the paper); each goes
-    through cantools (clamp, encode, decode) and python-can's virtual bus
-    (send deep-copies the message into the receiver's queue). Nothing else
-    of the loop is counted: this is the ceiling any implementation on this
-    stack meets.
+
+def stack_unit_costs() -> dict[str, float]:
+    """Seconds per operation of the two libraries every frame goes through, measured now.
+
+    bus: python-can `virtual` send + recv of one `valemu.bus.Frame` (its cheap deep
+    copy included); encode / decode: cantools `Message.encode` / `decode` of one
+    payload, averaged over the DBC's frames with mid-range values.
     """
-    from valemu.bus import drain, open_bus
-
     codec = Codec()
-    a, b = open_bus("virtual:floor"), open_bus("virtual:floor")
-    n = 20_000
+    a = can.Bus(interface="virtual", channel="floor", ignore_config=True, preserve_timestamps=True)
+    b = can.Bus(interface="virtual", channel="floor", ignore_config=True, preserve_timestamps=True)
+    frame = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=0.0, ch2_v=0.0)
     try:
-        t0 = time.perf_counter()
-        for i in range(n):
-            sig = codec.clamp("FORCE_ERROR", ch0_v=2.7, ch1_v=0.0, ch2_v=0.0)
-            a.send(codec.encode("FORCE_ERROR", i * 0.005, **sig))
-            for msg in drain(b):
-                codec.decode(msg)
-        per_frame = (time.perf_counter() - t0) / n
+        bus = _per_call_s(lambda i: (a.send(frame), b.recv(timeout=0)), 20_000)
     finally:
         a.shutdown()
         b.shutdown()
-    return per_frame * adc_hz
+    enc = dec = 0.0
+    messages = codec.db.messages
+    for m in messages:
+        values = {}
+        for sig in m.signals:
+            lo, hi = codec._ranges[m.name][sig.name]
+            values[sig.name] = sig.conversion.raw_to_scaled(sig.conversion.numeric_scaled_to_raw((lo + hi) / 2))
+        data = m.encode(values, scaling=True, strict=False)
+        enc += _per_call_s(lambda i, m=m, values=values: m.encode(values, scaling=True, strict=False), 2_000)
+        dec += _per_call_s(lambda i, m=m, data=data: m.decode(data, decode_choices=False, scaling=True), 2_000)
+    return {"bus": bus, "encode": enc / len(messages), "decode": dec / len(messages)}
 
 
 def main() -> int:
+    runs = {}
     for trace in (True, False):
-        sim_s, wall_s = realtime_factor(trace)
+        sim_s, wall_s, codec = realtime_factor(trace)
+        runs[trace] = (sim_s, wall_s, codec)
         rtf = sim_s / wall_s
         print(
             f"closed loop: {sim_s:.1f} s of the default scenario in {wall_s * 1000:.0f} ms "
             f"({'with' if trace else 'no'} trace): {rtf:.0f}x real time (target >= 200x) "
             f"{'OK' if rtf >= 200 else 'UNDER TARGET'}"
         )
-    floor = frame_floor_s_per_sim_s()
+    # Where the time of the run without a trace goes: the frames it sent, each through
+    # python-can's virtual bus, and the payloads cantools had to pack or unpack (the
+    # codec memoises repeats), priced at what those libraries cost in this process now.
+    sim_s, wall_s, codec = runs[False]
+    unit = stack_unit_costs()
+    stack_s = (codec.frames_encoded * unit["bus"] + codec.cantools_encodes * unit["encode"]
+               + codec.cantools_decodes * unit["decode"])  # fmt: skip
+    per_sim = lambda x: x / sim_s * 1000
     print(
-        f"closed loop: floor: the 200 FORCE_ERROR frames of one simulated second cost {floor * 1000:.1f} ms "
-        f"through cantools and python-can virtual alone: at most {1 / floor:.0f}x real time on this stack"
+        f"closed loop: per simulated second {codec.frames_encoded / sim_s:.0f} frames "
+        f"({codec.cantools_encodes / sim_s:.0f} packed and {codec.cantools_decodes / sim_s:.0f} unpacked "
+        f"by cantools); python-can virtual {unit['bus'] * 1e6:.1f} us a frame, cantools "
+        f"{unit['encode'] * 1e6:.1f} us to pack, {unit['decode'] * 1e6:.1f} us to unpack"
+    )
+    print(
+        f"closed loop: floor: python-can and cantools alone take {per_sim(stack_s):.1f} ms per simulated second "
+        f"(at most {sim_s / stack_s:.0f}x real time); the rest (interpreter, arm, rig physics, converter, "
+        f"scheduler) {per_sim(wall_s - stack_s):.1f} ms; 200x leaves 5.0 ms for all of it"
     )
     codec = Codec()
     msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=-0.5, ch2_v=0.0)

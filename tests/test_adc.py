@@ -89,3 +89,11 @@ def test_adc_params_errors_name_the_key(table, key, match):
     with pytest.raises(ConfigError, match=match) as info:
         AdcParams.from_table(table, "b.toml")
     assert (info.value.file, info.value.key) == ("b.toml", key)
+
+
+def test_convert_all_is_convert_of_each_channel():
+    a, b = Adc(channels=3), Adc(channels=3)
+    for volts in ([0.0, 5.0, -5.0], [2.71, -0.02, 9.0], [-7.5, 0.0196, 0.0197]):
+        a.volts = list(volts)
+        b.volts = list(volts)
+        assert a.convert_all(0.1) == [b.convert(0.1, c) for c in range(3)] == a.latched == b.latched

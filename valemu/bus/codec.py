@@ -20,6 +20,7 @@ from typing import Any
 
 import can
 import cantools
+from cantools.database.conversion import IdentityConversion, LinearConversion
 
 from valemu.errors import ConfigError, ValemuError
 
@@ -85,14 +86,23 @@ class Frame(can.Message):
 class _Plan:
     """What encoding and decoding one DBC message needs, looked up once."""
 
-    __slots__ = ("message", "name", "names", "conversions", "ranges", "frame_id", "is_extended", "length",
-                 "payloads")  # fmt: skip
+    __slots__ = ("message", "name", "names", "conversions", "linear", "ranges", "frame_id", "is_extended",
+                 "length", "payloads")  # fmt: skip
 
     def __init__(self, message, ranges: dict[str, tuple[float, float]]):
         self.message = message
         self.name = message.name
         self.names = tuple(s.name for s in message.signals)
         self.conversions = tuple(s.conversion for s in message.signals)
+        # (scale, offset) of each signal when every one is an integer linear or identity
+        # conversion: raw = round((v - offset) / scale) is then cantools' own arithmetic
+        linear = []
+        for conv in self.conversions:
+            if conv.is_float or type(conv) not in (LinearConversion, IdentityConversion):
+                linear = None
+                break
+            linear.append((conv.scale, conv.offset) if type(conv) is LinearConversion else (1, 0))
+        self.linear = None if linear is None else tuple(linear)
         self.ranges = ranges
         self.frame_id = message.frame_id
         self.is_extended = message.is_extended_frame
@@ -116,6 +126,10 @@ class Codec:
         self._ranges = {m.name: self._signal_ranges(m) for m in self.db.messages}
         self._plans = {m.name: _Plan(m, self._ranges[m.name]) for m in self.db.messages}
         self._decoded: dict[tuple[int, bool, bytes], tuple[str, dict[str, float | int]]] = {}
+        # counts for bench/closed_loop.py: frames made, and how many went through cantools
+        self.frames_encoded = 0
+        self.cantools_encodes = 0
+        self.cantools_decodes = 0
 
     def _signal_ranges(self, message) -> dict[str, tuple[float, float]]:
         """Each signal's [min, max]: the DBC's, which must lie inside what its bits can hold."""
@@ -219,12 +233,17 @@ class Codec:
 
     def _frame(self, plan: _Plan, t_s: float | None, values: list) -> Frame:
         try:
-            raw = tuple([conv.numeric_scaled_to_raw(v) for conv, v in zip(plan.conversions, values)])
+            if plan.linear is not None:
+                raw = tuple([round((v - offset) / scale) for (scale, offset), v in zip(plan.linear, values)])
+            else:
+                raw = tuple([conv.numeric_scaled_to_raw(v) for conv, v in zip(plan.conversions, values)])
         except Exception as exc:
             raise FrameError(f"cannot encode {plan.name}: {exc}", plan.frame_id) from exc
+        self.frames_encoded += 1
         payloads = plan.payloads
         data = payloads.get(raw)
         if data is None:
+            self.cantools_encodes += 1
             try:
                 data = bytes(plan.message.encode(dict(zip(plan.names, raw)), scaling=False, strict=False))
             except Exception as exc:
@@ -263,6 +282,7 @@ class Codec:
                 f"expected {message.length}",
                 frame_id,
             )
+        self.cantools_decodes += 1
         try:
             signals = message.decode(data, decode_choices=False, scaling=True)
         except Exception as exc:

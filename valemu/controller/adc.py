@@ -108,6 +108,17 @@ class Adc:
         name, signals = self.codec.decode(msg)
         self.on_frame(name, signals)
 
+    def convert_all(self, t_s: float) -> list[int]:
+        """Convert every channel now, at `t_s`: the codes, also kept in `latched`."""
+        lo, span, full = self.v_min, self.v_max - self.v_min, self.full_scale_code
+        codes = []
+        for v in self.volts:
+            code = round((v - lo) / span * full)
+            codes.append(0 if code < 0 else full if code > full else code)
+        self.latched = codes
+        self.last_conversion_s = t_s
+        return list(codes)
+
     def convert(self, t_s: float, channel: int = 0) -> int:
         """Convert `channel` (0-based) now, at `t_s`; the code is also kept in `latched`."""
         if not 0 <= channel < self.channels:

@@ -68,6 +68,7 @@ class ControllerPort:
         self._toggle = [0, 0, 0]
         self._handle = [0.0, 0.0, 0.0]
         self._status: dict | None = None
+        self._driven_codes: list[int] | None = None
         self._trace_adc = self.trace.wants("adc")
         self._trace_contact = self.trace.wants("contact")
         signals = self.controller.signals
@@ -170,10 +171,13 @@ class ControllerPort:
 
     def _convert(self, t: int) -> None:
         self._receive(t)
-        codes = [self.adc.convert(t / 1e9, c) for c in range(self.adc.channels)]
+        codes = self.adc.convert_all(t / 1e9)
         if self._trace_adc:
             self.trace.emit(t, "adc", codes=codes)
-        self._drive_inputs()
+        if codes != self._driven_codes:
+            # the inputs change only with a code or (through _output_changed) a select line
+            self._driven_codes = codes
+            self._drive_inputs()
 
     def _selected_channel(self) -> int:
         state = self.controller.signals.state

@@ -20,6 +20,8 @@ import numpy as np
 
 TRACE_VERSION = 1
 _FLUSH_AT = frozenset({"start", "error", "fault", "end"})
+# one encoder for every line: json.dumps with any option builds a new one per call
+_encode_json = json.JSONEncoder(ensure_ascii=False, check_circular=False).encode
 
 
 def _clean(v: Any) -> Any:
@@ -90,7 +92,7 @@ class JsonlTrace(Trace):
         self._file: IO[str] = open(path, "w", encoding="utf-8", newline="\n")
 
     def _write(self, record: dict) -> None:
-        self._file.write(json.dumps(record, ensure_ascii=False) + "\n")
+        self._file.write(_encode_json(record) + "\n")
         if record["ev"] in _FLUSH_AT:
             self._file.flush()
         if self.keep:
