@@ -85,6 +85,52 @@ def stack_unit_costs() -> dict[str, float]:
     return {"bus": bus, "encode": enc / len(messages), "decode": dec / len(messages)}
 
 
+def fused_sample_s(n: int = 20_000) -> float:
+    """Seconds for one hand-fused 5 ms sample: the least any closed loop on this stack does.
+
+    In one loop body, with no objects between the parts: two scheduler heap events
+    (rig, converter), the rig's plate contact, gauges, noise and drift in plain
+    floats, FORCE_ERROR through valemu's memoised codec and python-can `virtual`
+    (send, recv, decode), the 8-bit conversion and the eight input bits. No
+    program, arm, pose or status frames, trace: those come on top.
+    """
+    import heapq
+    import itertools
+    import random
+
+    codec = Codec()
+    a = can.Bus(interface="virtual", channel="fused", ignore_config=True, preserve_timestamps=True)
+    b = can.Bus(interface="virtual", channel="fused", ignore_config=True, preserve_timestamps=True)
+    rng = random.Random(1)
+    noise = [rng.gauss(0.0, 0.005) for _ in range(4096)]
+    heap: list = []
+    order = itertools.count()
+    inputs = bytearray(2048)
+    k_series, k_g, plate_z, tool_z = 490.0, 0.5, 0.5, 0.498
+    try:
+        t0 = time.perf_counter()
+        for k in range(n):
+            t_s = k * 0.005
+            heapq.heappush(heap, (k, 20, next(order)))
+            heapq.heappop(heap)
+            depth = plate_z - tool_z
+            force = k_series * depth if depth > 0 else 0.0
+            e = 2.7 * 0 + k_g * 0.0 - k_g * force + 0.0005 * t_s + noise[k & 4095]
+            e = 12.0 if e > 12.0 else -12.0 if e < -12.0 else e
+            a.send(codec.encode_clamped("FORCE_ERROR", t_s, ch0_v=e, ch1_v=0.0, ch2_v=0.0))
+            heapq.heappush(heap, (k, 30, next(order)))
+            heapq.heappop(heap)
+            _, sig = codec.decode(b.recv(timeout=0))
+            code = round((sig["ch0_v"] + 5.0) / 10.0 * 255)
+            code = 0 if code < 0 else 255 if code > 255 else code
+            for i in range(8):
+                inputs[1001 + i] = (code >> i) & 1
+        return (time.perf_counter() - t0) / n
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
 def main() -> int:
     runs = {}
     for trace in (True, False):
@@ -114,6 +160,15 @@ def main() -> int:
         f"closed loop: floor: python-can and cantools alone take {per_sim(stack_s):.1f} ms per simulated second "
         f"(at most {sim_s / stack_s:.0f}x real time); the rest (interpreter, arm, rig physics, converter, "
         f"scheduler) {per_sim(wall_s - stack_s):.1f} ms; 200x leaves 5.0 ms for all of it"
+    )
+    samples = round(sim_s / 0.005)
+    fused = fused_sample_s()
+    whole = wall_s / samples
+    print(
+        f"closed loop: limit: a hand-fused 5 ms sample (rig, FORCE_ERROR through codec and bus, "
+        f"conversion, input bits, two events; nothing else) costs {fused * 1e6:.1f} us; the whole run costs "
+        f"{whole * 1e6:.1f} us a sample with the program, arm, pose and status frames on top: ratio "
+        f"{whole / fused:.1f}; 200x is {0.005 / 200 * 1e6:.0f} us a sample for everything"
     )
     codec = Codec()
     msg = codec.encode("FORCE_ERROR", 0.0, ch0_v=2.7, ch1_v=-0.5, ch2_v=0.0)
