@@ -31,6 +31,8 @@ class AdcParams:
     first_input: int = 1001  # the code's least significant bit; `bits` inputs from here
     enable_output: int = 1  # output that connects the converter to the inputs (0: always)
     select_outputs: tuple[int, ...] = (5, 6)  # channel select, least significant first
+    # the watchdog: once FORCE_ERROR has come, this long without one is a fault (0: never)
+    frame_timeout_s: float = 0.5
 
     @classmethod
     def from_table(cls, table: dict, file: str, key_prefix: str = "adc") -> AdcParams:
@@ -51,8 +53,11 @@ class AdcParams:
             raise t.error("select_outputs", f"expected a list of output numbers, got {select!r}")
         if (1 << len(select)) < channels:
             raise t.error("select_outputs", f"{len(select)} select lines cannot address {channels} channels")
+        timeout = t.number("frame_timeout_s", 0.5, non_negative=True)
+        if 0 < timeout < 2 * period:
+            raise t.error("frame_timeout_s", f"must be 0 (off) or at least two conversions ({2 * period:g} s), got {timeout:g}")
         t.finish()
-        return cls(bits, v_min, v_max, channels, period, first_input, enable_output, tuple(select))
+        return cls(bits, v_min, v_max, channels, period, first_input, enable_output, tuple(select), timeout)
 
 
 class Adc:

@@ -5,7 +5,9 @@ motion unit publishes and the operator's commands, and reads what the rig
 sends: FORCE_ERROR into the ADC, RIG_STATUS / RIG_FORCE into `contact`
 trace events, RIG_FAULT into a run-stopping fault. The ADC converts every
 channel at its period into a latch; its enable and channel-select outputs
-connect one latch to the input signals, at once when they change.
+connect one latch to the input signals, at once when they change. Its
+watchdog faults the run when FORCE_ERROR stops coming (`[adc]
+frame_timeout_s`).
 
 In virtual time the rig is a node on the same in-process bus, polled by the
 scheduler in lockstep (pose, then rig, then converter, at the same instant).
@@ -69,6 +71,8 @@ class ControllerPort:
         self._handle = [0.0, 0.0, 0.0]
         self._status: dict | None = None
         self._driven_codes: list[int] | None = None
+        self._last_force_ns: int | None = None  # when the last FORCE_ERROR came (the watchdog)
+        self._timeout_ns = s_to_ns(adc_params.frame_timeout_s)
         self._trace_adc = self.trace.wants("adc")
         self._trace_contact = self.trace.wants("contact")
         signals = self.controller.signals
@@ -139,6 +143,7 @@ class ControllerPort:
                 continue
             if name == "FORCE_ERROR":
                 self.adc.on_frame(name, sig)
+                self._last_force_ns = t
             elif name == "RIG_STATUS":
                 self._status = sig
             elif name == "RIG_FORCE":
@@ -171,6 +176,16 @@ class ControllerPort:
 
     def _convert(self, t: int) -> None:
         self._receive(t)
+        last = self._last_force_ns
+        if last is not None and self._timeout_ns and t - last > self._timeout_ns:
+            # the rig was there and has gone quiet: its process died, a cable came off
+            self.session.fault(
+                t,
+                f"*Rig silent* no FORCE_ERROR for {(t - last) / 1e9:.3f} s (the last came at {last / 1e9:.3f} s)",
+                code="RIG_SILENT",
+            )
+            self._last_force_ns = None
+            return
         codes = self.adc.convert_all(t / 1e9)
         if self._trace_adc:
             self.trace.emit(t, "adc", codes=codes)
@@ -229,6 +244,8 @@ def wire(session: Any) -> None:
         session.closers.append(rig_bus.shutdown)
         node = RigNode(rig_bus, port.codec, Rig(rig_params, session.options.seed), rig_params.update_period_s)
         session.devices["rig"] = node
+        node.powered = True  # a scenario's `rig = "off"` silences it, as a dead rig process would be
         session.scheduler.every(
-            s_to_ns(rig_params.update_period_s), lambda t: node.poll(t / 1e9), start_ns=0, prio=PRIO_RIG
-        )
+            s_to_ns(rig_params.update_period_s), lambda t: node.poll(t / 1e9) if node.powered else None,
+            start_ns=0, prio=PRIO_RIG,
+        )  # fmt: skip

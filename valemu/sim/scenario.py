@@ -2,8 +2,10 @@
 
 A scenario gives the answers to PROMPTs, VAL variables set before the program
 starts, a duration, and timed actions: forcing controller inputs (as an I/O
-watcher does), releasing them, and the operator's hands on the rig (toggle
-position, force on the handle). docs/benches.md describes the format.
+watcher does), releasing them, the operator's hands on the rig (toggle
+position, force on the handle), and switching the in-process rig off and on
+(a dead rig, to see what the controller does). docs/benches.md describes the
+format.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ class Action:
     release: tuple[int, ...] = ()
     toggle: tuple[int, ...] | None = None  # per axis: -1, 0, +1
     handle_force_n: tuple[float, ...] | None = None  # per axis
+    rig: str | None = None  # "off": the in-process rig stops sending (a fault to inject); "on": again
     note: str = ""
 
 
@@ -104,6 +107,8 @@ def load_scenario(path: str) -> Scenario:
         a.release = tuple(abs(x) for x in _signals(t, "release"))
         a.toggle = _per_axis(t, "toggle", int)
         a.handle_force_n = _per_axis(t, "handle_force_n", float)
+        if t.has("rig"):
+            a.rig = t.string("rig", choices=("on", "off"))
         a.note = t.string("note", "")
         t.finish()
         sc.actions.append(a)

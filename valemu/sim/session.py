@@ -129,6 +129,10 @@ class Session:
             for n in (a.force_signals + a.release) + ((a.force_bits[0], a.force_bits[0] + a.force_bits[1] - 1) if a.force_bits else ()):
                 if signals.ranges.kind(abs(n)) != "input":
                     raise ConfigError(self.scenario.path or "<scenario>", f"at[{i}]", f"signal {abs(n)} is not an input of the bench")
+            if a.rig is not None and "rig" not in self.devices:
+                where = "its rig is another process or hardware (--bus)" if self.operator is not None else "it has no rig"
+                raise ConfigError(self.scenario.path or "<scenario>", f"at[{i}].rig",
+                                  f"switches the in-process rig {a.rig}, but {where}")  # fmt: skip
             self.scheduler.at(s_to_ns(a.t_s), lambda t, a=a: self._act(t, a), prio=PRIO_OPERATOR)
         self.task: Task | None = None
         if self.module is not None:  # None: the monitor, whose tasks come one command at a time
@@ -180,6 +184,9 @@ class Session:
         if a.handle_force_n is not None:
             self.operator.set_handle_force(t, a.handle_force_n)
             fields["handle_force_n"] = list(a.handle_force_n)
+        if a.rig is not None:
+            self.devices["rig"].powered = a.rig == "on"
+            fields["rig"] = a.rig
         if a.note:
             fields["note"] = a.note
         self.trace.emit(t, "operator", **fields)
