@@ -132,3 +132,32 @@ def test_hub_main_runs_until_sigterm():
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_bus_options_reach_the_interface():
+    from valemu.bus import open_bus as ob
+
+    a = ob("virtual:test_options", receive_own_messages=True)
+    try:
+        a.send(Codec().encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch1_v=0.0, ch2_v=0.0))
+        assert len(drain(a)) == 1  # its own frame came back: the option was applied
+    finally:
+        a.shutdown()
+
+
+def test_options_the_spec_gives_are_refused():
+    with pytest.raises(ConfigError, match="channel: is given by the bus spec"):
+        open_bus("virtual:x", channel="y")
+
+
+def test_a_failing_send_is_a_bus_error_naming_the_frame():
+    from valemu.bus import BusError, send
+
+    a = open_bus("virtual:test_send_fails", rx_queue_size="not a size")
+    b = open_bus("virtual:test_send_fails", rx_queue_size="not a size")
+    try:
+        with pytest.raises(BusError, match="cannot send frame 0x200"):
+            send(a, Codec().encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch1_v=0.0, ch2_v=0.0))
+    finally:
+        a.shutdown()
+        b.shutdown()

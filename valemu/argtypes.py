@@ -17,6 +17,28 @@ def positive_float(text: str) -> float:
     return v
 
 
+def option_value(text: str) -> bool | int | float | str:
+    """A KEY=VALUE option's value: true/false, a whole number (0x.. too), a number, else the text."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for parse in (lambda t: int(t, 0), float):
+        try:
+            return parse(text.strip())
+        except ValueError:
+            pass
+    return text
+
+
+def bus_option(text: str) -> tuple[str, bool | int | float | str]:
+    """--bus-option KEY=VALUE: one keyword argument for the python-can interface."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. bitrate=500000), got {text!r}")
+    return key, option_value(value)
+
+
 def whole_number(minimum: int = 0):
     """A whole number at least `minimum` (seeds, step counts, jobs)."""
 

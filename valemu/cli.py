@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import IO
 
 from valemu import __version__
-from valemu.argtypes import positive_float, whole_number
+from valemu.argtypes import bus_option, positive_float, whole_number
 from valemu.errors import ConfigError, ValemuError
 
 EXIT_OK, EXIT_RUNTIME, EXIT_LOAD, EXIT_INTERNAL = 0, 1, 2, 3
@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-adc", action="store_true", help="leave ADC conversions out of the trace")
     r.add_argument("--realtime", action="store_true", help="pace the run against the wall clock")
     r.add_argument("--bus", metavar="SPEC", help="CAN bus to the devices: virtual:CH, remote:ws://127.0.0.1:P/, socketcan:vcan0")
+    r.add_argument("--bus-option", action="append", type=bus_option, default=[], metavar="KEY=VALUE",
+                   help="an option of the python-can interface, e.g. bitrate=500000 (repeat; over the bench's [bus] options)")
     r.add_argument("--can-log", metavar="FILE.log", help="write every CAN frame in candump format")
 
     mo = sub.add_parser("monitor", help="the VAL II monitor: EXECUTE, DO, HERE ... on one persistent controller")
@@ -89,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     rig = dev_sub.add_parser("rig", help="the strain-gauge rig of a bench, in real time")
     rig.add_argument("--bench", metavar="FILE")
     rig.add_argument("--bus", required=True, metavar="SPEC")
+    rig.add_argument("--bus-option", action="append", type=bus_option, default=[], metavar="KEY=VALUE",
+                     help="an option of the python-can interface, e.g. bitrate=500000 (repeat)")
     rig.add_argument("--seed", type=whole_number(0), default=0)
     rig.add_argument("--duration", type=positive_float, metavar="SECONDS")
 
@@ -181,6 +185,7 @@ def cmd_run(args, out: IO[str], err: IO[str], stdin: IO[str] | None) -> int:
         adc_events=not args.no_adc,
         realtime=args.realtime,
         bus_spec=args.bus,
+        bus_options=dict(args.bus_option),
         can_log=args.can_log,
     )
     session = Session(module, bench, scenario, opts, out, stdin)

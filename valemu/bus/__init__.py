@@ -15,9 +15,10 @@ from valemu.bus.frames import (
 )
 from valemu.bus.hub import Hub, free_port, hub_main
 from valemu.bus.log import CanLog
-from valemu.bus.spec import drain, open_bus, send
+from valemu.bus.spec import BusError, drain, open_bus, send
 
 __all__ = [
+    "BusError",
     "DEFAULT_DBC",
     "SOURCE_CONTROLLER",
     "SOURCE_RIG",

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import can
 from can.interfaces.virtual import VirtualBus
 
-from valemu.errors import ConfigError
+from valemu.errors import ConfigError, ValemuError
 
 if TYPE_CHECKING:
     from valemu.bus.log import CanLog
@@ -29,12 +29,20 @@ _FORBIDDEN = {
 
 _PRESERVES_TIMESTAMPS = {"virtual", "remote"}
 
+# what the spec itself says, or valemu sets: not options a bench or --bus-option may give
+RESERVED_OPTIONS = frozenset({"channel", "interface", "bustype", "context", "ignore_config", "config"})
+
 
 def open_bus(spec: str, **kw: Any) -> can.BusABC:
     """Open the bus named by `spec`; extra keyword arguments go to `can.Bus`.
 
-    A spec that cannot be opened raises ``ConfigError("--bus", spec, reason)``.
+    The keyword arguments are the interface's options (`bitrate=500000` for
+    most hardware; `[bus] options` and `--bus-option`). A spec that cannot be
+    opened raises ``ConfigError("--bus", spec, reason)``.
     """
+    reserved = sorted(RESERVED_OPTIONS & kw.keys())
+    if reserved:
+        raise ConfigError("--bus-option", reserved[0], "is given by the bus spec INTERFACE:CHANNEL, not as an option")
     if not isinstance(spec, str) or ":" not in spec:
         raise ConfigError(
             _SPEC_KEY,
@@ -67,9 +75,23 @@ def open_bus(spec: str, **kw: Any) -> can.BusABC:
         raise ConfigError(_SPEC_KEY, spec, f"cannot open bus: {reason}") from exc
 
 
+class BusError(ValemuError):
+    """The interface failed to send: bus off, no acknowledgement, a bad interface option."""
+
+    exit_code = 1  # a run-time failure of the hardware, as a rig fault is
+
+
 def send(bus: can.BusABC, msg: can.Message, log: CanLog | None = None) -> None:
-    """Send one frame and, when a log is given, record it as transmitted."""
-    bus.send(msg)
+    """Send one frame and, when a log is given, record it as transmitted.
+
+    Whatever the interface raises (python-can's `CanError` for a bus that is off
+    or a frame no node acknowledges, or a driver's own exception) is `BusError`.
+    """
+    try:
+        bus.send(msg)
+    except Exception as exc:  # each interface fails in its own way; the user needs the reason
+        reason = str(exc) or type(exc).__name__
+        raise BusError(f"cannot send frame 0x{msg.arbitration_id:X}: {reason}") from exc
     if log is not None:
         log.sent(msg)
 

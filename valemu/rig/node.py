@@ -26,6 +26,7 @@ from valemu.bus import (
     FrameError,
     drain,
     open_bus,
+    send,
     wrap_seq,
 )
 from valemu.bus.frames import AXES, RIG_STATUS_TIME_WRAP_S, wrap_time
@@ -103,10 +104,7 @@ class RigNode:
 
     # out -----------------------------------------------------------------------
     def _send(self, name: str, t_s: float, **signals) -> None:
-        msg = self.codec.encode_clamped(name, t_s, **signals)
-        self.bus.send(msg)
-        if self.log is not None:
-            self.log.sent(msg)
+        send(self.bus, self.codec.encode_clamped(name, t_s, **signals), self.log)
 
     def _next_seq(self, name: str, bits: int) -> int:
         n = self._seq[name]
@@ -174,19 +172,20 @@ def run_rig_realtime(
     dbc_path: str | Path = DEFAULT_DBC,
     log_path: str | Path | None = None,
     on_ready: Callable[[], None] | None = None,
+    bus_options: dict | None = None,
 ) -> RigNode:
     """`valemu device rig --bench FILE --bus SPEC`: run the rig against the wall clock.
 
     Sim time is the tick count times the update period; each poll waits for its
     tick's wall-clock time. When more than ten periods behind (a stalled
     process) the rig skips ahead instead of bursting. `on_ready` is called
-    once the bus is open. Returns the node (its last output, fault counts)
+    once the bus is open; `bus_options` go to the interface (bitrate=...). Returns the node (its last output, fault counts)
     when `stop_event` is set or `duration_s` is over.
     """
     stop = stop_event if stop_event is not None else threading.Event()
     period = rig_params.update_period_s
     codec = Codec(dbc_path)
-    bus = open_bus(bus_spec)
+    bus = open_bus(bus_spec, **(bus_options or {}))
     log = CanLog(log_path) if log_path is not None else None
     previous = {}
     signalled = []  # set by the signal handler; an Event's lock taken in a handler can deadlock

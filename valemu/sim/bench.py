@@ -140,7 +140,20 @@ def _device_sections(top: Table, path: str) -> dict[str, Any]:
             dbc = os.path.join(os.path.dirname(os.path.abspath(path)), dbc)
         if dbc and not os.path.isfile(dbc):
             raise bus.error("dbc", f"no such file: {dbc}")
-        sections["bus"] = BusConfig(spec=bus.string("spec", BusConfig.spec), dbc=dbc or None)
+        options = bus.table("options")
+        opts: list[tuple[str, Any]] = []
+        if options is not None:
+            from valemu.bus.spec import RESERVED_OPTIONS
+
+            for key in list(options.data):
+                value = options.raw(key)
+                if key in RESERVED_OPTIONS:
+                    raise options.error(key, "is given by `spec` (INTERFACE:CHANNEL), not as an option")
+                if not isinstance(value, (bool, int, float, str)):
+                    raise options.error(key, f"an interface option is a boolean, number or string, not {value!r}")
+                opts.append((key, value))
+            options.finish()
+        sections["bus"] = BusConfig(spec=bus.string("spec", BusConfig.spec), dbc=dbc or None, options=tuple(opts))
         bus.finish()
     rig, adc = sections.get("rig"), sections.get("adc")
     if rig is not None and adc is None:
@@ -154,6 +167,7 @@ def _device_sections(top: Table, path: str) -> dict[str, Any]:
 class BusConfig:
     spec: str = "virtual:valemu"
     dbc: str | None = None  # None: devices/force_override.dbc
+    options: tuple[tuple[str, Any], ...] = ()  # keyword arguments for the python-can interface (bitrate=...)
 
 
 def load_bench(path: str | None) -> Bench:

@@ -17,6 +17,7 @@ another process or is real hardware, and the run is paced in real time.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from typing import Any
 
@@ -29,6 +30,7 @@ from valemu.bus import (
     drain,
     open_bus,
     operator_cmd_signals,
+    send,
     tool_pose_frames,
 )
 from valemu.bus.codec import DEFAULT_DBC
@@ -63,7 +65,9 @@ class ControllerPort:
                 where = f" ({e.filename})" if e.filename and str(e.filename) != session.options.can_log else ""
                 raise ConfigError(session.options.can_log, "--can-log", f"cannot write it: {e.strerror or e}{where}") from None
             session.closers.append(self.log.close)
-        self.bus = open_bus(self.spec)
+        # the interface's options: the bench's [bus] options, then --bus-option over them
+        self.bus_options = {**dict(bus_cfg.options), **session.options.bus_options}
+        self.bus = open_bus(self.spec, **self.bus_options)
         session.closers.append(self.bus.shutdown)
         self._pose_seq = 0
         self._op_seq = 0
@@ -97,9 +101,7 @@ class ControllerPort:
     # ------------------------------------------------------------ out
 
     def _send(self, msg) -> None:
-        self.bus.send(msg)
-        if self.log is not None:
-            self.log.sent(msg)
+        send(self.bus, msg, self.log)
 
     def publish_pose(self, t: int, position_m: np.ndarray, q: np.ndarray) -> None:
         xy, z = tool_pose_frames(self.codec, t / 1e9, self._pose_seq, position_m)
@@ -226,21 +228,23 @@ def wire(session: Any) -> None:
             raise ConfigError(session.bench.path, "adc", "--bus / --can-log need a bench with an [adc] on CAN")
         return
     bus_cfg: BusConfig = sections.get("bus", BusConfig())
+    shown_spec = session.options.bus_spec or bus_cfg.spec  # as given: no per-run suffix in messages
     if session.options.bus_spec is None and bus_cfg.spec.startswith("virtual:"):
         # one run, one private channel: buses of two runs in one process never meet
-        bus_cfg = BusConfig(spec=f"{bus_cfg.spec}-{next(_channel_ids)}", dbc=bus_cfg.dbc)
+        bus_cfg = dataclasses.replace(bus_cfg, spec=f"{bus_cfg.spec}-{next(_channel_ids)}")
         session.options.bus_spec = bus_cfg.spec
     spec = session.options.bus_spec or bus_cfg.spec
     if not spec.startswith("virtual:") and not session.options.realtime:
         raise ConfigError("--bus", spec, "a rig on another process or real hardware needs --realtime")
     port = ControllerPort(session, adc_params, rig_params, bus_cfg)
+    port.shown_spec = shown_spec
     session.devices["adc"] = port
     session.operator = port
     unit = session.controller.motion_unit
     if unit is not None:
         unit.pose_listeners.append(port.publish_pose)
     if rig_params is not None and spec.startswith("virtual:"):
-        rig_bus = open_bus(port.spec)
+        rig_bus = open_bus(port.spec, **port.bus_options)
         session.closers.append(rig_bus.shutdown)
         node = RigNode(rig_bus, port.codec, Rig(rig_params, session.options.seed), rig_params.update_period_s)
         session.devices["rig"] = node

@@ -30,6 +30,7 @@ def cmd_device(args, out: IO[str], err: IO[str]) -> int:
         raise ConfigError("--bus", args.bus, "a virtual bus does not cross processes: use remote:ws://127.0.0.1:PORT/ or socketcan:vcan0")
     bus = bench.sections.get("bus")
     kwargs = {"dbc_path": bus.dbc} if bus is not None and bus.dbc else {}
+    kwargs["bus_options"] = {**dict(bus.options if bus is not None else ()), **dict(args.bus_option)}
     def ready() -> None:
         err.write(f"valemu device rig: {bench.name} on {args.bus}, ready (Ctrl-C stops)\n")
         err.flush()

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import IO, Any
 
 from valemu import __version__
+from valemu.bus import BusError
 from valemu.controller.machine import Controller
 from valemu.controller.terminal import Terminal
 from valemu.errors import ConfigError
@@ -41,6 +42,7 @@ class RunOptions:
     adc_events: bool = True
     realtime: bool = False
     bus_spec: str | None = None
+    bus_options: dict[str, Any] = field(default_factory=dict)  # --bus-option: over the bench's [bus] options
     can_log: str | None = None
     keep_events: bool = False
 
@@ -239,7 +241,13 @@ class Session:
         def linger() -> bool:  # a program that ends lets the arm finish its motion
             return task.error is None and self._fault is None and unit is not None and unit.busy
 
-        return self.scheduler.run(end_ns, task, linger)
+        try:
+            return self.scheduler.run(end_ns, task, linger)
+        except BusError as e:  # the CAN interface failed: a device fault, the arm stops
+            port = self.devices.get("adc")
+            on = f" on {port.shown_spec}" if port is not None else ""
+            self.fault(self.scheduler.now_ns, f"*CAN error*{on}: {e}", code="CAN_ERROR")
+            return "fault"
 
     def report_error(self, task: Task, located: bool = True) -> str:
         """The task's run-time error to the trace and the terminal; its text for diagnostics."""
