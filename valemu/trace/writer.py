@@ -40,7 +40,7 @@ def _clean(v: Any) -> Any:
     if isinstance(v, np.ndarray):
         return [_clean(x) for x in v.tolist()]
     if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
+        return [x if x.__class__ is int else _clean(x) for x in v]
     if isinstance(v, dict):
         return {k: _clean(x) for k, x in v.items()}
     return v
@@ -61,7 +61,8 @@ class Trace:
             return
         record = {"t": t_ns / 1e9, "ev": ev}
         for k, v in fields.items():
-            record[k] = _clean(v)
+            cls = v.__class__
+            record[k] = v if cls is int or cls is str or cls is bool else _clean(v)
         self._write(record)
 
     def _write(self, record: dict) -> None:
