@@ -25,6 +25,19 @@ def shared_dir() -> Path | None:
     return None
 
 
+def default_bench_with(tmp_path: Path, after: str, lines: str) -> Path:
+    """A copy of the default bench in `tmp_path` with `lines` added after the line `after` (e.g. "[adc]").
+
+    Its DBC path is made absolute, so the copy works from anywhere.
+    """
+    text = (DEVICES / "puma560_1dof.toml").read_text()
+    assert after + "\n" in text, after
+    text = text.replace(after + "\n", f"{after}\n{lines}\n", 1)
+    path = tmp_path / "bench.toml"
+    path.write_text(text.replace('dbc = "force_override.dbc"', f'dbc = "{DEVICES / "force_override.dbc"}"'))
+    return path
+
+
 def run_cli(*argv: str, stdin: str | None = None) -> tuple[int, str, str]:
     """valemu.cli.main in-process: (exit code, stdout, stderr)."""
     from valemu.cli import main

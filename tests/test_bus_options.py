@@ -10,20 +10,15 @@ from __future__ import annotations
 import argparse
 
 import pytest
-from helpers import DEVICES, LISTING, read_jsonl, run_cli
+from helpers import LISTING, default_bench_with, read_jsonl, run_cli
 
 from valemu.argtypes import bus_option, option_value
 from valemu.errors import ConfigError
 from valemu.sim import load_bench
 
-DEFAULT_BENCH = (DEVICES / "puma560_1dof.toml").read_text()
-
 
 def _bench(tmp_path, bus_lines: str):
-    path = tmp_path / "bench.toml"
-    text = DEFAULT_BENCH.replace('dbc = "force_override.dbc"', f'dbc = "{DEVICES / "force_override.dbc"}"\n{bus_lines}')
-    path.write_text(text)
-    return path
+    return default_bench_with(tmp_path, "[bus]", bus_lines)
 
 
 @pytest.mark.parametrize("text, value", [

@@ -11,13 +11,11 @@ import subprocess
 import sys
 
 import pytest
-from helpers import DEVICES, LISTING, read_jsonl, run_cli
+from helpers import DEVICES, LISTING, default_bench_with, read_jsonl, run_cli
 
 from valemu.bus import Hub
 from valemu.errors import ConfigError
 from valemu.sim import load_bench
-
-DEFAULT_BENCH = (DEVICES / "puma560_1dof.toml").read_text()
 
 
 def _scenario(tmp_path, *actions: str, duration_s: float = 6.0):
@@ -30,10 +28,7 @@ def _scenario(tmp_path, *actions: str, duration_s: float = 6.0):
 
 
 def _bench(tmp_path, adc_lines: str):
-    path = tmp_path / "bench.toml"
-    text = DEFAULT_BENCH.replace("[adc]\n", f"[adc]\n{adc_lines}\n", 1)
-    path.write_text(text.replace('dbc = "force_override.dbc"', f'dbc = "{DEVICES / "force_override.dbc"}"'))
-    return path
+    return default_bench_with(tmp_path, "[adc]", adc_lines)
 
 
 def _run(tmp_path, scenario, *extra):
