@@ -19,7 +19,8 @@ def _run_bench(bench: str, *extra: str):
 @pytest.mark.parametrize(
     "text, key, words",
     [
-        ("[controller]\nstep_cost_s = -1\n", "controller.step_cost_s", ">= 0"),
+        ("[controller]\nstep_cost_s = -1\n", "controller.step_cost_s", ">= 1e-06"),
+        ("[controller]\nstep_cost_s = 0\n", "controller.step_cost_s", ">= 1e-06"),  # a loop would never end
         ("[controller]\nstep_cost_s = 'fast'\n", "controller.step_cost_s", "expected a number"),
         ("[controller]\nstep_cots_s = 0.001\n", "controller.step_cots_s", "unknown key"),
         ("[controller]\noutputs = [1, 1200]\n", "controller.outputs", "overlap"),

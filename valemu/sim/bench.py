@@ -66,7 +66,8 @@ def _controller(t: Table | None) -> ControllerConfig:
     if spans[-1][1] > 65535:
         raise t.error("soft", "signal numbers go up to 65535")
     cfg = ControllerConfig(
-        step_cost_s=t.number("step_cost_s", d.step_cost_s, min=0.0, max=1.0),
+        # at least a microsecond: a step that costs nothing lets a VAL II loop run for ever at one instant
+        step_cost_s=t.number("step_cost_s", d.step_cost_s, min=1e-6, max=1.0),
         tick_s=t.number("tick_s", d.tick_s, positive=True, max=10.0),
         ranges=ranges,
         timers=t.integer("timers", d.timers, min=1, max=100),
