@@ -135,3 +135,29 @@ def test_check_with_a_bench_uses_its_signal_ranges(tmp_path):
     wide = _bench(tmp_path, "[controller]\noutputs = [1, 64]\n")
     assert run_cli("check", src)[0] == 2
     assert run_cli("check", src, "--bench", wide) == (0, "", "")
+
+
+@pytest.mark.parametrize("where, text, message", [
+    ("bench", "status_period_s = 1e308", "rig.status_period_s: a time in seconds is at most 1e+09"),
+    ("scenario", "[[at]]\nt_s = 1e308\n", "at[0].t_s: a time in seconds is at most 1e+09"),
+    ("scenario", "[scenario]\nduration_s = 1e12\n", "scenario.duration_s: a time in seconds is at most 1e+09"),
+])  # fmt: skip
+def test_a_time_too_large_for_the_clock_names_its_key(tmp_path, where, text, message):
+    """Found by fuzzing the shipped benches and scenarios: 1e308 s overflowed the nanosecond clock."""
+    path = tmp_path / f"{where}.toml"
+    if where == "bench":
+        text = (DEVICES / "puma560_1dof.toml").read_text().replace("status_period_s = 0.05", text, 1)
+        text = text.replace('dbc = "force_override.dbc"', f'dbc = "{DEVICES / "force_override.dbc"}"')
+    path.write_text(text)
+    rc, out, err = run_cli("run", LISTING, "--input", "1", f"--{where}", path)
+    assert rc == 2 and message in err and "internal error" not in err, err
+    rc, out, err = run_cli("run", LISTING, "--input", "1", "--duration", "1e308")
+    assert rc == 2 and "at most 1e+09 s" in err
+
+
+def test_a_huge_force_rating_is_no_overflow(tmp_path):
+    text = (DEVICES / "puma560_1dof.toml").read_text().replace("force_rating_n = 50", "force_rating_n = 1e308")
+    path = tmp_path / "b.toml"
+    path.write_text(text.replace('dbc = "force_override.dbc"', f'dbc = "{DEVICES / "force_override.dbc"}"'))
+    rc, out, err = run_cli("run", LISTING, "--input", "1", "--input", "2", "--duration", "0.5", "--bench", path)
+    assert rc == 0, err

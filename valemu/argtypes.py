@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from valemu.tables import MAX_SECONDS
+
 
 def positive_float(text: str) -> float:
     """A positive, finite number (seconds, volts...)."""
@@ -14,6 +16,14 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not v > 0 or not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    return v
+
+
+def seconds(text: str) -> float:
+    """A positive time in seconds, at most MAX_SECONDS (durations, ticks)."""
+    v = positive_float(text)
+    if v > MAX_SECONDS:
+        raise argparse.ArgumentTypeError(f"at most {MAX_SECONDS:g} s: {text!r}")
     return v
 
 

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import IO
 
 from valemu import __version__
-from valemu.argtypes import bus_option, positive_float, whole_number
+from valemu.argtypes import bus_option, seconds, whole_number
 from valemu.errors import ConfigError, ValemuError
 
 EXIT_OK, EXIT_RUNTIME, EXIT_LOAD, EXIT_INTERNAL = 0, 1, 2, 3
@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--bench", metavar="FILE", help="bench file (default: devices/puma560_1dof.toml)")
     r.add_argument("--scenario", metavar="FILE", help="scenario file: answers, forced inputs, operator actions")
     r.add_argument("--input", action="append", metavar="TEXT", help="an answer to a PROMPT (repeat, in order)")
-    r.add_argument("--duration", type=positive_float, metavar="SECONDS", help="controller seconds to run at most")
+    r.add_argument("--duration", type=seconds, metavar="SECONDS", help="controller seconds to run at most")
     r.add_argument("--trace", metavar="FILE.jsonl", help="write the trace of every observable event")
     r.add_argument("--seed", type=whole_number(0), default=0, help="seed of every random source (default 0)")
     r.add_argument("--max-steps", type=whole_number(0), metavar="N", help="stop cleanly after N program steps")
@@ -68,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--scenario", metavar="FILE", help="scenario file: forced inputs, operator actions, answers")
     mo.add_argument("--seed", type=whole_number(0), default=0, help="seed of every random source (default 0)")
     mo.add_argument("--trace", metavar="FILE.jsonl", help="write the trace of the whole session")
-    mo.add_argument("--duration", type=positive_float, metavar="SECONDS",
+    mo.add_argument("--duration", type=seconds, metavar="SECONDS",
                     help="controller seconds one command may run a program (default: the scenario's or bench's)")
 
     dm = sub.add_parser("demo", help="the paper's program and story on the default bench: trace, CAN log, plot")
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--q", required=True, metavar="Q1,Q2,...", help="joint angles (radians, or degrees with --deg)")
         q.add_argument("--deg", action="store_true", help="joint angles in degrees")
     mv.add_argument("--do", required=True, metavar="INSTRUCTION", help='e.g. "DEPARTS -50"')
-    mv.add_argument("--tick", type=positive_float, default=0.028, metavar="SECONDS")
+    mv.add_argument("--tick", type=seconds, default=0.028, metavar="SECONDS")
 
     dev = sub.add_parser("device", help="run a device as its own process on a CAN bus")
     dev_sub = dev.add_subparsers(dest="device", metavar="DEVICE", parser_class=_Parser)
@@ -94,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     rig.add_argument("--bus-option", action="append", type=bus_option, default=[], metavar="KEY=VALUE",
                      help="an option of the python-can interface, e.g. bitrate=500000 (repeat)")
     rig.add_argument("--seed", type=whole_number(0), default=0)
-    rig.add_argument("--duration", type=positive_float, metavar="SECONDS")
+    rig.add_argument("--duration", type=seconds, metavar="SECONDS")
 
     hub = sub.add_parser("hub", help="a python-can-remote hub on 127.0.0.1 for cross-process buses")
     hub.add_argument("--port", type=whole_number(0), default=54701)

@@ -17,6 +17,8 @@ from typing import Any
 
 from valemu.errors import ConfigError
 
+MAX_SECONDS = 1e9  # about 31 years: a time in seconds above it is a typo (and overflows nanoseconds)
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -97,6 +99,8 @@ class Table:
             raise self.error(name, f"must be >= 0, got {value:g}")
         if min is not None and value < min:
             raise self.error(name, f"must be >= {min:g}, got {value:g}")
+        if max is None and name.endswith("_s") and value > MAX_SECONDS:
+            raise self.error(name, f"a time in seconds is at most {MAX_SECONDS:g}, got {value:g}")
         if max is not None and value > max:
             raise self.error(name, f"must be <= {max:g}, got {value:g}")
         return value

@@ -10,7 +10,7 @@ import os
 import sys
 from typing import IO
 
-from valemu.argtypes import positive_float, whole_number
+from valemu.argtypes import positive_float, seconds, whole_number
 
 COMMANDS = ("sweep", "hydraulic")
 HYDRAULIC_BENCH = "hydraulic_1dof.toml"
@@ -26,7 +26,7 @@ def add_parsers(sub) -> None:
                          "and its values; repeat for a grid (first --set outermost)")
     sw.add_argument("--jobs", type=whole_number(1), default=2, metavar="N", help="runs in parallel (default 2)")
     sw.add_argument("--output", "-o", metavar="FILE.csv", help="write the table as CSV, one row per run")
-    sw.add_argument("--duration", type=positive_float, metavar="SECONDS", help="controller seconds per run")
+    sw.add_argument("--duration", type=seconds, metavar="SECONDS", help="controller seconds per run")
     sw.add_argument("--seed", type=whole_number(0), default=0, help="seed of every run (default 0)")
     sw.add_argument("--rate", type=positive_float, default=25.0,
                     help="the program's rate, codes per mm at beta = 1, for the predicted limit (default 25)")
@@ -34,7 +34,7 @@ def add_parsers(sub) -> None:
     hy = sub.add_parser("hydraulic", help="the analog electro-hydraulic rig of section 4: step response, time constant")
     hy.add_argument("--bench", metavar="FILE", help=f"bench with a [hydraulic] table (default: devices/{HYDRAULIC_BENCH})")
     hy.add_argument("--demand", type=positive_float, default=2.0, metavar="VOLTS", help="demand step (default 2 V)")
-    hy.add_argument("--duration", type=positive_float, metavar="SECONDS", help="default: contact + 8 time constants")
+    hy.add_argument("--duration", type=seconds, metavar="SECONDS", help="default: contact + 8 time constants")
     hy.add_argument("--output", "-o", metavar="FILE.csv|FILE.png", help="write the response as CSV or a plot")
 
 

@@ -96,6 +96,7 @@ class Rig:
         self.mass_velocity_m_per_s = 0.0
         self._mass_steps = 0
         self._tool = None
+        self._rating_squared = params.force_rating_n * params.force_rating_n  # inf, never an overflow
         self._noise: list[list[float]] = []
         self._noise_next = 0
         self.last_output: RigOutput | None = None
@@ -206,7 +207,7 @@ class Rig:
             channel_force.append(fc)
             error.append(rail if e > rail else -rail if e < -rail else e)
         fault = None
-        if saturated or fx * fx + fy * fy + fz * fz > p.force_rating_n**2:
+        if saturated or fx * fx + fy * fy + fz * fz > self._rating_squared:
             fault = self._fault(force, [k_t * f for f in channel_force], [k_h * h for h in handle])
         out = RigOutput(t_s, tuple(error), force, tuple(channel_force), deflection, in_contact, fault)
         self.last_output = out
