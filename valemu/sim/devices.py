@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from valemu.bus import (
+    SOURCE_CONTROLLER,
+    SOURCE_RIG,
     CanLog,
     Codec,
     FrameError,
@@ -43,6 +45,7 @@ from .scheduler import PRIO_ADC, PRIO_OPERATOR, PRIO_RIG, s_to_ns
 
 _channel_ids = itertools.count()
 OPERATOR_HEARTBEAT_NS = 250_000_000  # OPERATOR_CMD repeats four times a second once the operator acted
+SYNC_PERIOD_NS = 1_000_000_000  # to a rig in another process: SIM_SYNC once a second, for the round trip
 
 
 class ControllerPort:
@@ -92,6 +95,9 @@ class ControllerPort:
             session.scheduler.every(OPERATOR_HEARTBEAT_NS, self._operator_heartbeat, start_ns=OPERATOR_HEARTBEAT_NS,
                                     prio=PRIO_OPERATOR)
         session.scheduler.every(s_to_ns(adc_params.period_s), self._convert, start_ns=0, prio=PRIO_ADC)
+        self._sync_sent_ns: int | None = None
+        if not self.spec.startswith("virtual:"):
+            session.scheduler.every(SYNC_PERIOD_NS, self._sync, start_ns=0, prio=PRIO_OPERATOR)
 
     @property
     def spec(self) -> str:
@@ -108,6 +114,21 @@ class ControllerPort:
         self._pose_seq += 1
         self._send(xy)
         self._send(z)
+
+    def _sync(self, t: int) -> None:
+        # the rig answers with its own time: the round trip and the two clocks' offset (a `sync` event)
+        self._sync_sent_ns = t
+        self._send(self.codec.encode("SIM_SYNC", t / 1e9, sim_time_s=t / 1e9, source=SOURCE_CONTROLLER))
+
+    def _synced(self, t: int, sig: dict) -> None:
+        sent = self._sync_sent_ns
+        if sent is None or int(sig["source"]) != SOURCE_RIG:
+            return  # our own request echoed, or an answer to nothing we asked
+        self._sync_sent_ns = None
+        rig_s = float(sig["sim_time_s"])
+        round_trip_ns = t - sent
+        offset_s = rig_s - (sent + round_trip_ns / 2) / 1e9
+        self.trace.emit(t, "sync", rig_time_s=rig_s, round_trip_ms=round_trip_ns / 1e6, offset_ms=offset_s * 1000.0)
 
     def _operator_heartbeat(self, t: int) -> None:
         # the operator's state again, for a rig that joined late or lost a frame
@@ -148,6 +169,8 @@ class ControllerPort:
                 self._last_force_ns = t
             elif name == "RIG_STATUS":
                 self._status = sig
+            elif name == "SIM_SYNC":
+                self._synced(t, sig)
             elif name == "RIG_FORCE":
                 self._contact(t, sig)
             elif name == "RIG_FAULT":
