@@ -80,3 +80,8 @@ def test_a_virtual_bus_for_a_rig_process_is_refused_with_a_message():
 def test_an_external_bus_without_realtime_is_refused():
     rc, out, err = run_cli("run", LISTING, "--input", "1", "--bus", "remote:ws://127.0.0.1:9/")
     assert rc == 2 and "--realtime" in err
+
+
+def test_a_hub_port_out_of_range_is_an_argument_error():
+    rc, out, err = run_cli("hub", "--port", "99999999")
+    assert rc == 2 and "a TCP port is 0..65535" in err and "Traceback" not in err and "File " not in err

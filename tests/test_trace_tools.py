@@ -91,3 +91,10 @@ def test_a_trace_that_cannot_be_written_is_exit_2(tmp_path):
     blocker.write_text("")
     rc, _, err = run_cli("run", LISTING, "--bench", BARE, "--input", "1", "--trace", blocker / "t.jsonl")
     assert rc == 2 and "Traceback" not in err
+
+
+def test_plotting_an_empty_trace_says_so(tmp_path):
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    rc, out, err = run_cli("plot", empty, "-o", tmp_path / "x.png")
+    assert rc == 2 and "no events" in err and "Error" not in err

@@ -49,6 +49,14 @@ def bus_option(text: str) -> tuple[str, bool | int | float | str]:
     return key, option_value(value)
 
 
+def port_number(text: str) -> int:
+    """A TCP port, 0..65535 (0: let the OS pick a free one)."""
+    v = whole_number(0)(text)
+    if v > 65535:
+        raise argparse.ArgumentTypeError(f"a TCP port is 0..65535: {text!r}")
+    return v
+
+
 def whole_number(minimum: int = 0):
     """A whole number at least `minimum` (seeds, step counts, jobs)."""
 

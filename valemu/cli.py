@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import IO
 
 from valemu import __version__
-from valemu.argtypes import bus_option, seconds, whole_number
+from valemu.argtypes import bus_option, port_number, seconds, whole_number
 from valemu.errors import ConfigError, ValemuError
 
 EXIT_OK, EXIT_RUNTIME, EXIT_LOAD, EXIT_INTERNAL = 0, 1, 2, 3
@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     rig.add_argument("--duration", type=seconds, metavar="SECONDS")
 
     hub = sub.add_parser("hub", help="a python-can-remote hub on 127.0.0.1 for cross-process buses")
-    hub.add_argument("--port", type=whole_number(0), default=54701)
+    hub.add_argument("--port", type=port_number, default=54701, help="TCP port on 127.0.0.1 (0: one that is free)")
 
     pl = sub.add_parser("plot", help="plot a trace (tool position, ADC code, contact force)")
     pl.add_argument("trace", metavar="TRACE.jsonl")

@@ -13,7 +13,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 from valemu.errors import ValemuError
@@ -84,11 +83,12 @@ class Hub:
         raise HubError(f"hub not listening on {HOST}:{self.port} after {timeout_s} s")
 
     def _tail(self) -> str:
+        """The server's last word: the last line it wrote (the exception, when it failed)."""
         if self._stderr is None:
             return ""
         self._stderr.seek(0)
-        lines = self._stderr.read().decode(errors="replace").strip().splitlines()
-        return " | ".join(lines[-3:])
+        lines = [line.strip() for line in self._stderr.read().decode(errors="replace").splitlines() if line.strip()]
+        return lines[-1] if lines else "no message"
 
     def stop(self, timeout_s: float = 5.0) -> int | None:
         """Stop the server; returns its exit code (None when it was not started)."""
@@ -123,17 +123,15 @@ class Hub:
 
 def hub_main(port: int) -> int:
     """`valemu hub --port P`: run a hub in the foreground until SIGINT or SIGTERM."""
-    stop = threading.Event()
+    signalled: list[int] = []  # set by the handler; an Event's lock taken in a handler can deadlock
 
-    def _on_signal(signum, frame):
-        stop.set()
-
-    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    hub = Hub(port)
+    previous = {s: signal.signal(s, lambda signum, frame: signalled.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    hub = Hub(port or None)  # port 0: one the OS picks, printed below
     try:
         hub.start()
         print(f"valemu hub: listening on {hub.url} (bus spec {hub.bus_spec})", flush=True)
-        while not stop.wait(0.2):
+        while not signalled:
+            time.sleep(0.2)
             if not hub.running:
                 print("valemu hub: server exited", file=sys.stderr, flush=True)
                 return 1

@@ -75,6 +75,8 @@ def cmd_plot(args, out: IO[str], err: IO[str]) -> int:
         raise ConfigError(args.trace, "", "no such file") from None
     except (OSError, ValueError, UnicodeDecodeError) as e:
         raise ConfigError(args.trace, "", str(e)) from None
+    if not events:
+        raise ConfigError(args.trace, "", "no events: an empty trace has nothing to plot")
     start = next((e for e in events if e.get("ev") == "start"), {})
     title = f"{start.get('program', '')} on {start.get('bench', '')}".strip()
     try:
