@@ -64,6 +64,7 @@ class RigNode:
         self.frame_faults: list[RigFault] = []
         self.unpaired_pose_frames = 0
         self.last_output: RigOutput | None = None
+        self.powered = True  # off: whoever polls the node stops (a scenario's `rig = "off"`, a dead rig)
 
     # in ------------------------------------------------------------------------
     def _handle(self, t_s: float, msg: can.Message) -> None:
@@ -179,8 +180,9 @@ def run_rig_realtime(
     Sim time is the tick count times the update period; each poll waits for its
     tick's wall-clock time. When more than ten periods behind (a stalled
     process) the rig skips ahead instead of bursting. `on_ready` is called
-    once the bus is open; `bus_options` go to the interface (bitrate=...). Returns the node (its last output, fault counts)
-    when `stop_event` is set or `duration_s` is over.
+    once the bus is open; `bus_options` go to the interface (bitrate=...).
+    Returns the node (its last output, fault counts) when `stop_event` is set
+    or `duration_s` is over.
     """
     stop = stop_event if stop_event is not None else threading.Event()
     period = rig_params.update_period_s

@@ -51,8 +51,10 @@ SYNC_PERIOD_NS = 1_000_000_000  # to a rig in another process: SIM_SYNC once a s
 class ControllerPort:
     """The controller's end of the CAN bus: pose and operator out; ADC, status, faults in."""
 
-    def __init__(self, session: Any, adc_params: AdcParams, rig_params: RigParams | None, bus_cfg: BusConfig):
+    def __init__(self, session: Any, adc_params: AdcParams, rig_params: RigParams | None, bus_cfg: BusConfig,
+                 shown_spec: str | None = None):  # fmt: skip
         self.session = session
+        self.shown_spec = shown_spec or bus_cfg.spec  # the bus as the user gave it, for messages
         self.trace = session.trace
         self.controller = session.controller
         self.codec = Codec(bus_cfg.dbc or DEFAULT_DBC)
@@ -259,8 +261,7 @@ def wire(session: Any) -> None:
     spec = session.options.bus_spec or bus_cfg.spec
     if not spec.startswith("virtual:") and not session.options.realtime:
         raise ConfigError("--bus", spec, "a rig on another process or real hardware needs --realtime")
-    port = ControllerPort(session, adc_params, rig_params, bus_cfg)
-    port.shown_spec = shown_spec
+    port = ControllerPort(session, adc_params, rig_params, bus_cfg, shown_spec)
     session.devices["adc"] = port
     session.operator = port
     unit = session.controller.motion_unit
@@ -271,7 +272,6 @@ def wire(session: Any) -> None:
         session.closers.append(rig_bus.shutdown)
         node = RigNode(rig_bus, port.codec, Rig(rig_params, session.options.seed), rig_params.update_period_s)
         session.devices["rig"] = node
-        node.powered = True  # a scenario's `rig = "off"` silences it, as a dead rig process would be
         session.scheduler.every(
             s_to_ns(rig_params.update_period_s), lambda t: node.poll(t / 1e9) if node.powered else None,
             start_ns=0, prio=PRIO_RIG,
