@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from valemu.bus.spec import RESERVED_OPTIONS
 from valemu.controller.machine import ControllerConfig
 from valemu.controller.signals import SignalRanges
 from valemu.controller.terminal import TerminalConfig
@@ -144,8 +145,6 @@ def _device_sections(top: Table, path: str) -> dict[str, Any]:
         options = bus.table("options")
         opts: list[tuple[str, Any]] = []
         if options is not None:
-            from valemu.bus.spec import RESERVED_OPTIONS
-
             for key in list(options.data):
                 value = options.raw(key)
                 if key in RESERVED_OPTIONS:
