@@ -39,6 +39,7 @@ class Bench:
         self.seq = 0
         self.history = []
         self.rx = []
+        self.frames = []  # every frame the controller side received
 
     def close(self):
         self.ctrl_bus.shutdown()
@@ -61,6 +62,7 @@ class Bench:
         self.seq += 1
         out = self.node.poll(self.t)
         for msg in drain(self.ctrl_bus):
+            self.frames.append(msg)
             name, sig = self.codec.decode(msg)
             self.adc.on_frame(name, sig)
             self.rx.append((name, sig))
@@ -283,3 +285,17 @@ def test_same_seed_gives_identical_outputs_and_logs_different_seed_different_noi
     assert (tmp_path / "a.log").read_bytes() == (tmp_path / "b.log").read_bytes()
     assert not np.array_equal(a, c)
     assert (tmp_path / "a.log").read_bytes() != (tmp_path / "c.log").read_bytes()
+
+
+def test_rig_handle_goes_out_when_the_handle_force_changes_and_once_a_second(bench):
+    b = bench(plate_params(status_period_s=0.01))
+
+    def sent(name):
+        return [(round(m.timestamp, 3), sig) for m in b.frames for n, sig in [b.codec.decode(m)] if n == name]
+
+    b.run(2.5)
+    assert [t for t, _ in sent("RIG_HANDLE")] == [0.0, 1.0, 2.0]  # nothing changes: the heartbeat alone
+    b.operator(handle=(0.0, 0.0, 10.0))
+    b.run(1.5)  # the change goes out at the next status period, then a second later
+    assert [(t, sig["handle_z_n"]) for t, sig in sent("RIG_HANDLE")][3:] == [(2.5, 10.0), (3.5, 10.0)]
+    assert len(sent("RIG_STATUS")) == len(sent("RIG_FORCE")) == 400  # those still every status period

@@ -103,19 +103,18 @@ def drain(bus: can.BusABC, log: CanLog | None = None) -> list[can.Message]:
     first frame that does not match even when a matching one is queued behind it.
     """
     frames: list[can.Message] = []
-    recv = bus.recv
     rx_queue = getattr(bus, "queue", None) if isinstance(bus, VirtualBus) else None
     if rx_queue is not None:
-        # One thread feeds the virtual bus, so what is queued is exact: skip the final
-        # empty recv, which costs as much as a full one (queue.Empty raised). The deque
-        # itself is read, not qsize(), which takes the queue's lock.
-        pending = rx_queue.queue
+        # One thread feeds the virtual bus, so what is queued is exact: take it from the
+        # bus's own queue (its lock and its notifications kept: a bounded queue still wakes
+        # a sender), without the final empty recv, which costs as much as a full one, or
+        # recv's filter check and debug log (valemu's buses have no filters: see above).
+        # The deque itself is read, not qsize(), which takes the lock once more.
+        pending, take = rx_queue.queue, rx_queue.get_nowait
         while pending:
-            msg = recv(timeout=0)
-            if msg is None:
-                break
-            frames.append(msg)
-        return _logged(frames, log)
+            frames.append(take())
+        return _logged(frames, log) if log is not None else frames
+    recv = bus.recv
     while True:
         msg = recv(timeout=0)
         if msg is None:

@@ -1,8 +1,9 @@
 """The rig as a CAN node: tool pose and operator commands in, force error and status out.
 
 `RigNode.poll` is one rig period: drain the bus, update the physics, send
-FORCE_ERROR (every period), RIG_STATUS / RIG_FORCE / RIG_HANDLE (every status
-period) and RIG_FAULT (when the active fault changes, and for every frame it
+FORCE_ERROR (every period), RIG_STATUS / RIG_FORCE (every status period),
+RIG_HANDLE (at a status period when the handle force changed, else once a
+second) and RIG_FAULT (when the active fault changes, and for every frame it
 could not decode). In virtual time the scheduler calls `poll`; in real time
 `run_rig_realtime` does, paced against `time.monotonic()`.
 """
@@ -35,6 +36,9 @@ from valemu.rig.physics import FaultCode, Rig, RigFault, RigOutput
 
 NO_AXIS = 255
 NO_FRAME_ID = 0xFFFF
+HANDLE_HEARTBEAT_S = 1.0  # RIG_HANDLE repeats this often while the handle force stays the same
+_TOGGLE_KEYS = tuple(f"toggle_{a}" for a in AXES)
+_HANDLE_KEYS = tuple(f"handle_{a}_n" for a in AXES)
 
 
 class RigNode:
@@ -64,6 +68,8 @@ class RigNode:
         self.frame_faults: list[RigFault] = []
         self.unpaired_pose_frames = 0
         self.last_output: RigOutput | None = None
+        self._handle_sent: dict[str, float] | None = None  # the last RIG_HANDLE's signals, and when
+        self._handle_sent_s = 0.0
         self.powered = True  # off: whoever polls the node stops (a scenario's `rig = "off"`, a dead rig)
 
     # in ------------------------------------------------------------------------
@@ -141,10 +147,9 @@ class RigNode:
         return out
 
     def _send_status(self, t_s: float, out: RigOutput) -> None:
-        names = self.rig.params.channel_names
-        toggles = {f"toggle_{a}": 0 for a in AXES}
-        handles = {f"handle_{a}_n": 0.0 for a in AXES}
-        for i, a in enumerate(names):
+        toggles = dict.fromkeys(_TOGGLE_KEYS, 0)
+        handles = dict.fromkeys(_HANDLE_KEYS, 0.0)
+        for i, a in enumerate(self.rig.params.channel_names):
             toggles[f"toggle_{a}"] = int(self.rig.toggle[i])
             handles[f"handle_{a}_n"] = float(self.rig.handle_force_n[i])
         seq = self._next_seq("RIG_STATUS", 8)
@@ -160,7 +165,10 @@ class RigNode:
         )
         f = out.force_xyz_n
         self._send("RIG_FORCE", t_s, force_x_n=f[0], force_y_n=f[1], force_z_n=f[2], seq=seq % 16)
-        self._send("RIG_HANDLE", t_s, seq=seq % 16, **handles)
+        # the handle's gauge changes only when the operator acts: sent then, and once a second
+        if handles != self._handle_sent or t_s - self._handle_sent_s >= HANDLE_HEARTBEAT_S - 1e-9:
+            self._handle_sent, self._handle_sent_s = handles, t_s
+            self._send("RIG_HANDLE", t_s, seq=seq % 16, **handles)
 
 
 def run_rig_realtime(
