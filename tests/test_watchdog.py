@@ -91,7 +91,7 @@ def test_switching_a_rig_that_is_not_in_process_is_a_scenario_error(tmp_path):
 def test_a_rig_process_that_ends_stops_the_controller_in_real_time(tmp_path):
     with Hub() as hub:
         rig = subprocess.Popen(
-            [sys.executable, "-m", "valemu", "device", "rig", "--bus", hub.bus_spec, "--duration", "3"],
+            [sys.executable, "-m", "valemu", "device", "rig", "--bus", hub.bus_spec, "--duration", "5"],
             stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
         )  # fmt: skip
         try:
@@ -104,4 +104,4 @@ def test_a_rig_process_that_ends_stops_the_controller_in_real_time(tmp_path):
     assert rc == 1 and "*Rig silent*" in err, err
     ev = read_jsonl(trace)
     fault = [e for e in ev if e["ev"] == "fault"][0]
-    assert fault["code"] == "RIG_SILENT" and fault["t"] < 5.0  # the rig lived 3 s of its own clock
+    assert fault["code"] == "RIG_SILENT" and fault["t"] < 7.0  # the rig lived 5 s of its own clock
