@@ -181,3 +181,26 @@ def test_frames_copy_like_can_messages(codec):
     assert dup.equals(msg, timestamp_delta=None) and dup.timestamp == 0.125 and dup.dlc == 8
     dup.data[0] ^= 0xFF
     assert dup.data != msg.data
+
+
+def test_a_packer_encodes_what_encode_clamped_does_in_the_callers_order(codec):
+    pack = codec.packer("RIG_FORCE", ("seq", "force_z_n", "force_y_n", "force_x_n"))
+    for values in ((3, 12.5, -0.004, 1e9), (15, float("nan"), 0.0, -1e9), (0, 0.0, 0.0, 0.0)):
+        seq, fz, fy, fx = values
+        want = codec.encode_clamped("RIG_FORCE", 0.3, force_x_n=fx, force_y_n=fy, force_z_n=fz, seq=seq)
+        got = pack(0.3, values)
+        assert bytes(got.data) == bytes(want.data) and got.timestamp == 0.3
+    single = Codec()
+    pack = single.packer("FORCE_ERROR", ("ch2_v", "ch0_v", "ch1_v"))
+    assert bytes(pack(0.0, (0.0, 1.0, 0.5)).data) == bytes(
+        single.encode("FORCE_ERROR", 0.0, ch0_v=1.0, ch1_v=0.5, ch2_v=0.0).data)  # fmt: skip
+
+
+def test_a_packer_refuses_names_that_are_not_the_frames_signals(codec):
+    with pytest.raises(FrameError, match=r"FORCE_ERROR .* has the signals"):
+        codec.packer("FORCE_ERROR", ("ch0_v", "ch1_v"))
+    with pytest.raises(FrameError, match="no frame"):
+        codec.packer("NO_SUCH_FRAME", ("a",))
+    pack = codec.packer("FORCE_ERROR", ("ch0_v", "ch1_v", "ch2_v"))
+    with pytest.raises(FrameError, match="ch1_v"):  # a value that is not a number is named
+        pack(0.0, (1.0, "x", 0.0))

@@ -9,6 +9,7 @@ from valemu.bus.codec import DEFAULT_DBC, Codec, Frame, FrameError
 from valemu.bus.frames import (
     SOURCE_CONTROLLER,
     SOURCE_RIG,
+    PoseSender,
     operator_cmd_signals,
     tool_pose_frames,
     wrap_seq,
@@ -27,6 +28,7 @@ __all__ = [
     "Frame",
     "FrameError",
     "Hub",
+    "PoseSender",
     "drain",
     "free_port",
     "hub_main",

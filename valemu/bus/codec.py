@@ -15,6 +15,8 @@ callers and must not be modified.
 from __future__ import annotations
 
 import math
+import operator
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +89,7 @@ class _Plan:
     """What encoding and decoding one DBC message needs, looked up once."""
 
     __slots__ = ("message", "name", "names", "conversions", "linear", "ranges", "frame_id", "is_extended",
-                 "length", "payloads")  # fmt: skip
+                 "length", "payloads", "bounds")  # fmt: skip
 
     def __init__(self, message, ranges: dict[str, tuple[float, float]]):
         self.message = message
@@ -102,8 +104,10 @@ class _Plan:
                 linear = None
                 break
             linear.append((conv.scale, conv.offset) if type(conv) is LinearConversion else (1, 0))
-        self.linear = None if linear is None else tuple(linear)
         self.ranges = ranges
+        self.bounds = tuple(ranges[name] for name in self.names)
+        # per signal (min, max, scale, offset), in signal order
+        self.linear = None if linear is None else tuple(b + sl for b, sl in zip(self.bounds, linear))
         self.frame_id = message.frame_id
         self.is_extended = message.is_extended_frame
         self.length = message.length
@@ -211,34 +215,64 @@ class Codec:
                     plan.frame_id,
                 )
             values.append(value)
-        return self._frame(plan, t_s, values)
+        return self._frame(plan, t_s, self._raw(plan, values))
 
     def encode_clamped(self, frame_name: str, t_s: float | None = None, **signals: float) -> Frame:
         """`encode` of `clamp`: what a device sends when a value may be off the wire's scale."""
         plan = self._plan(frame_name)
-        ranges = plan.ranges
-        if signals.keys() != ranges.keys():
+        if signals.keys() != plan.ranges.keys():
             return self.encode(frame_name, t_s, **signals)  # names the missing or unknown signal
-        values = []
-        try:
-            for name in plan.names:
-                value = signals[name]
-                lo, hi = ranges[name]
-                if value != value:  # NaN
-                    value = 0.0
-                values.append(lo if value < lo else hi if value > hi else value)
-        except TypeError:
-            return self.encode(frame_name, t_s, **signals)  # names the value that is not a number
-        return self._frame(plan, t_s, values)
+        return self._clamped(plan, t_s, [signals[name] for name in plan.names])
 
-    def _frame(self, plan: _Plan, t_s: float | None, values: list) -> Frame:
+    def packer(self, frame_name: str, names: Sequence[str]) -> Callable[[float | None, Sequence[float]], Frame]:
+        """`pack(t_s, values)`: `encode_clamped` for a frame a device sends every period.
+
+        `values` come in the order of `names`, the device's own, so the device
+        builds no keyword dict; `FrameError` now when `names` are not exactly the
+        frame's signals.
+        """
+        plan = self._plan(frame_name)
+        if sorted(names) != sorted(plan.names):
+            raise FrameError(f"{frame_name} in {self.dbc_path.name} has the signals {sorted(plan.names)}, "
+                             f"not {sorted(names)}", plan.frame_id)  # fmt: skip
+        index = [list(names).index(n) for n in plan.names]
+        in_order = operator.itemgetter(*index) if len(index) > 1 else lambda values: (values[index[0]],)
+
+        def pack(t_s: float | None, values: Sequence[float]) -> Frame:
+            return self._clamped(plan, t_s, in_order(values))
+
+        return pack
+
+    def _clamped(self, plan: _Plan, t_s: float | None, values: Sequence) -> Frame:
+        """The frame of `values` (in signal order) clamped into their ranges (NaN is 0)."""
         try:
             if plan.linear is not None:
-                raw = tuple([round((v - offset) / scale) for (scale, offset), v in zip(plan.linear, values)])
-            else:
-                raw = tuple([conv.numeric_scaled_to_raw(v) for conv, v in zip(plan.conversions, values)])
+                raw = []
+                for (lo, hi, scale, offset), v in zip(plan.linear, values):
+                    if v != v:
+                        v = 0.0
+                    raw.append(round(((lo if v < lo else hi if v > hi else v) - offset) / scale))
+                return self._frame(plan, t_s, tuple(raw))
+            clamped = []
+            for (lo, hi), v in zip(plan.bounds, values):
+                if v != v:
+                    v = 0.0
+                clamped.append(lo if v < lo else hi if v > hi else v)
+        except TypeError:
+            return self.encode(plan.name, t_s, **dict(zip(plan.names, values)))  # names the value
+        return self._frame(plan, t_s, self._raw(plan, clamped))
+
+    def _raw(self, plan: _Plan, values: list) -> tuple:
+        """The signals' raw values, by cantools' own physical-to-raw conversion."""
+        try:
+            if plan.linear is not None:
+                return tuple([round((v - offset) / scale) for (_lo, _hi, scale, offset), v in zip(plan.linear, values)])
+            return tuple([conv.numeric_scaled_to_raw(v) for conv, v in zip(plan.conversions, values)])
         except Exception as exc:
             raise FrameError(f"cannot encode {plan.name}: {exc}", plan.frame_id) from exc
+
+    def _frame(self, plan: _Plan, t_s: float | None, raw: tuple) -> Frame:
+        """The frame of these raw values: its payload from the memo, or from cantools once."""
         self.frames_encoded += 1
         payloads = plan.payloads
         data = payloads.get(raw)

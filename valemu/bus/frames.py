@@ -36,18 +36,53 @@ def wrap_time(t_s: float, wrap_s: float, resolution_s: float) -> float:
 def tool_pose_frames(
     codec: Codec, t_s: float, seq: int, tool_pos_m: Sequence[float]
 ) -> tuple[can.Message, can.Message]:
-    """TOOL_POS_XY and TOOL_POS_Z for one tool pose (send XY first)."""
+    """TOOL_POS_XY and TOOL_POS_Z for one tool pose, both with `seq` (send XY first)."""
     x, y, z = (float(v) for v in tool_pos_m)
     s = wrap_seq(seq, 8)
-    xy = codec.encode("TOOL_POS_XY", t_s, x_m=x, y_m=y, seq=s)
-    zf = codec.encode(
-        "TOOL_POS_Z",
-        t_s,
-        z_m=z,
-        seq=s,
-        sim_time_s=wrap_time(t_s, TOOL_POS_Z_TIME_WRAP_S, 1e-4),
-    )
-    return xy, zf
+    return _xy_frame(codec, t_s, s, x, y), _z_frame(codec, t_s, s, z)
+
+
+def _xy_frame(codec: Codec, t_s: float, seq: int, x: float, y: float) -> can.Message:
+    return codec.encode("TOOL_POS_XY", t_s, x_m=x, y_m=y, seq=seq)
+
+
+def _z_frame(codec: Codec, t_s: float, seq: int, z: float) -> can.Message:
+    time_s = wrap_time(t_s, TOOL_POS_Z_TIME_WRAP_S, 1e-4)
+    return codec.encode("TOOL_POS_Z", t_s, z_m=z, seq=seq, sim_time_s=time_s)
+
+
+XY_REPEAT_S = 0.5  # TOOL_POS_XY while x and y stay where they are: twice a second
+
+
+class PoseSender:
+    """What the controller sends for each tool pose: TOOL_POS_Z always, TOOL_POS_XY when needed.
+
+    x and y go out when either moved by a micrometre (the field's resolution) or
+    `xy_repeat_s` after the last TOOL_POS_XY, for a rig that joined late or lost
+    a frame. Each TOOL_POS_XY takes the next `seq`; a TOOL_POS_Z carries the
+    `seq` of the TOOL_POS_XY it completes, so a rig never pairs a z with the x
+    and y of another pose. A tool moving along z alone (the 1-DOF rig) sends
+    one frame a pose, not two.
+    """
+
+    def __init__(self, codec: Codec, xy_repeat_s: float = XY_REPEAT_S):
+        self.codec = codec
+        self.xy_repeat_s = xy_repeat_s
+        self.seq = -1  # of the last TOOL_POS_XY
+        self._xy_um: tuple[int, int] | None = None
+        self._xy_t_s = 0.0
+
+    def frames(self, t_s: float, tool_pos_m: Sequence[float]) -> list[can.Message]:
+        """The frames for the tool at `tool_pos_m` (metres, world) at `t_s`, in sending order."""
+        x, y, z = (float(v) for v in tool_pos_m)
+        out = []
+        xy_um = (round(x * 1e6), round(y * 1e6))
+        if xy_um != self._xy_um or t_s - self._xy_t_s >= self.xy_repeat_s - 1e-9:
+            self.seq = wrap_seq(self.seq + 1, 8)
+            self._xy_um, self._xy_t_s = xy_um, t_s
+            out.append(_xy_frame(self.codec, t_s, self.seq, x, y))
+        out.append(_z_frame(self.codec, t_s, self.seq, z))
+        return out
 
 
 def operator_cmd_signals(

@@ -106,11 +106,13 @@ def drain(bus: can.BusABC, log: CanLog | None = None) -> list[can.Message]:
     rx_queue = getattr(bus, "queue", None) if isinstance(bus, VirtualBus) else None
     if rx_queue is not None:
         # One thread feeds the virtual bus, so what is queued is exact: take it from the
-        # bus's own queue (its lock and its notifications kept: a bounded queue still wakes
-        # a sender), without the final empty recv, which costs as much as a full one, or
-        # recv's filter check and debug log (valemu's buses have no filters: see above).
-        # The deque itself is read, not qsize(), which takes the lock once more.
-        pending, take = rx_queue.queue, rx_queue.get_nowait
+        # bus's own queue, without the final empty recv, which costs as much as a full one,
+        # or recv's filter check and debug log (valemu's buses have no filters: see above).
+        # An unbounded queue (python-can's default) has no sender to wake, so its deque is
+        # emptied directly (popleft is atomic); a bounded one goes through get_nowait,
+        # which notifies a sender waiting for room.
+        pending = rx_queue.queue
+        take = pending.popleft if rx_queue.maxsize <= 0 else rx_queue.get_nowait
         while pending:
             frames.append(take())
         return _logged(frames, log) if log is not None else frames

@@ -375,9 +375,12 @@ class MotionUnit:
         """The servo's tool position to the listeners: when it moved, else as a heartbeat."""
         if not self.pose_listeners:
             return
-        p = self.servo_position_m(t)
         last = self._published
-        if last is not None and t - self._published_ns < self.pose_heartbeat_ns and (
+        fresh = t - self._published_ns < self.pose_heartbeat_ns
+        if fresh and t >= self._seg[2] and last is self._seg[3]:
+            return  # standing at the point already published: most of the calls
+        p = self.servo_position_m(t)
+        if last is not None and fresh and (
             abs(p[0] - last[0]) < 1e-7 and abs(p[1] - last[1]) < 1e-7 and abs(p[2] - last[2]) < 1e-7
         ):
             return

@@ -15,6 +15,8 @@ from collections.abc import Callable
 from valemu.lang import SignalRanges
 from valemu.runtime.errors import INVALID_ARGUMENT, ValError
 
+_BINARY_DIGITS = bytes.maketrans(b"\x00\x01", b"01")  # a state byte as its binary digit
+
 
 class SignalBank:
     def __init__(self, ranges: SignalRanges):
@@ -25,6 +27,7 @@ class SignalBank:
         self.forced: dict[int, int] = {}
         self._kind = [self.ranges.kind(n) for n in range(top)]
         self.output_listeners: list[Callable[[int, bool], None]] = []
+        self._bits_ok: set[tuple[int, int]] = set()  # (first, count) of BITS ranges that exist
 
     def _check(self, n: int) -> str:
         kind = self._kind[n] if 0 < n < len(self._kind) else None
@@ -65,17 +68,14 @@ class SignalBank:
 
     def bits(self, first: int, count: int) -> int:
         """BITS(first, n): n signals from `first` (least significant bit)."""
-        if not 1 <= count <= 32:
-            raise ValError(INVALID_ARGUMENT, f"BITS of {count} signals")
-        kinds = self._kind
-        if first < 1 or first + count > len(kinds) or None in kinds[first : first + count]:
+        if (first, count) not in self._bits_ok:
+            if not 1 <= count <= 32:
+                raise ValError(INVALID_ARGUMENT, f"BITS of {count} signals")
             for n in range(first, first + count):
                 self._check(n)  # names the first signal that is not there
-        value = 0
-        for i, on in enumerate(self.state[first : first + count]):
-            if on:
-                value |= 1 << i
-        return value
+            self._bits_ok.add((first, count))
+        # the states (0 or 1 each), most significant first, read as a binary numeral
+        return int(self.state[first : first + count][::-1].translate(_BINARY_DIGITS), 2)
 
     def set_bits(self, first: int, count: int, value: int) -> None:
         """BITS first, n = value: sets n outputs (or soft signals) from a value."""

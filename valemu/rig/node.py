@@ -39,8 +39,7 @@ NO_FRAME_ID = 0xFFFF
 HANDLE_HEARTBEAT_S = 1.0  # RIG_HANDLE repeats this often while the handle force stays the same
 _TOGGLE_KEYS = tuple(f"toggle_{a}" for a in AXES)
 _HANDLE_KEYS = tuple(f"handle_{a}_n" for a in AXES)
-
-
+_STATUS_KEYS = ("contact", "fault_active", "seq", "deflection_m", "sim_time_s")
 class RigNode:
     def __init__(
         self,
@@ -61,15 +60,22 @@ class RigNode:
         self.log = log
         self.tool_pos_m: tuple[float, float, float] | None = None
         self.controller_time_s: float | None = None
-        self._pending_xy: tuple[int, float, float] | None = None
+        self._xy: tuple[int, float, float] | None = None  # seq, x, y of the last TOOL_POS_XY
         self._active_fault = FaultCode.NONE
         self._polls = 0
         self._seq = {"RIG_STATUS": 0, "RIG_FORCE": 0, "RIG_FAULT": 0}
         self.frame_faults: list[RigFault] = []
         self.unpaired_pose_frames = 0
         self.last_output: RigOutput | None = None
-        self._handle_sent: dict[str, float] | None = None  # the last RIG_HANDLE's signals, and when
+        self._handle_sent: list[float] | None = None  # the last RIG_HANDLE's signals, and when
         self._handle_sent_s = 0.0
+        # the frames of every period and status period: (t_s, values in these orders)
+        self._pack_error = codec.packer("FORCE_ERROR", ("ch0_v", "ch1_v", "ch2_v"))
+        self._pack_status = codec.packer("RIG_STATUS", _STATUS_KEYS + _TOGGLE_KEYS)
+        self._pack_force = codec.packer("RIG_FORCE", ("force_x_n", "force_y_n", "force_z_n", "seq"))
+        self._pack_handle = codec.packer("RIG_HANDLE", _HANDLE_KEYS + ("seq",))
+        # each channel's slot among the x, y, z signals
+        self._slots = tuple(AXES.index(a) for a in rig.params.channel_names)
         self.powered = True  # off: whoever polls the node stops (a scenario's `rig = "off"`, a dead rig)
 
     # in ------------------------------------------------------------------------
@@ -82,12 +88,12 @@ class RigNode:
             self._send_fault(t_s, fault)
             return
         if name == "TOOL_POS_XY":
-            self._pending_xy = (int(sig["seq"]), sig["x_m"], sig["y_m"])
+            self._xy = (int(sig["seq"]), sig["x_m"], sig["y_m"])
         elif name == "TOOL_POS_Z":
-            xy = self._pending_xy
+            # paired with the last TOOL_POS_XY, which stays for the z frames after it
+            xy = self._xy
             if xy is not None and xy[0] == int(sig["seq"]):
                 self.tool_pos_m = (xy[1], xy[2], sig["z_m"])
-                self._pending_xy = None
             else:
                 self.unpaired_pose_frames += 1
         elif name == "OPERATOR_CMD":
@@ -135,8 +141,7 @@ class RigNode:
             self._handle(t_s, msg)
         out = self.rig.update(t_s, self.tool_pos_m)
         self.last_output = out
-        e = out.error_v + (0.0, 0.0)
-        self._send("FORCE_ERROR", t_s, ch0_v=e[0], ch1_v=e[1], ch2_v=e[2])
+        send(self.bus, self._pack_error(t_s, out.error_v + (0.0, 0.0)), self.log)
         code = FaultCode.NONE if out.fault is None else out.fault.code
         if code != self._active_fault:
             self._active_fault = code
@@ -147,28 +152,19 @@ class RigNode:
         return out
 
     def _send_status(self, t_s: float, out: RigOutput) -> None:
-        toggles = dict.fromkeys(_TOGGLE_KEYS, 0)
-        handles = dict.fromkeys(_HANDLE_KEYS, 0.0)
-        for i, a in enumerate(self.rig.params.channel_names):
-            toggles[f"toggle_{a}"] = int(self.rig.toggle[i])
-            handles[f"handle_{a}_n"] = float(self.rig.handle_force_n[i])
+        toggles, handles = [0, 0, 0], [0.0, 0.0, 0.0]
+        for i, slot in enumerate(self._slots):
+            toggles[slot] = int(self.rig.toggle[i])
+            handles[slot] = float(self.rig.handle_force_n[i])
         seq = self._next_seq("RIG_STATUS", 8)
-        self._send(
-            "RIG_STATUS",
-            t_s,
-            contact=int(out.in_contact),
-            fault_active=int(out.fault is not None),
-            seq=seq,
-            deflection_m=out.plate_deflection_m,
-            sim_time_s=wrap_time(max(0.0, t_s), RIG_STATUS_TIME_WRAP_S, 1e-3),
-            **toggles,
-        )
-        f = out.force_xyz_n
-        self._send("RIG_FORCE", t_s, force_x_n=f[0], force_y_n=f[1], force_z_n=f[2], seq=seq % 16)
+        time_s = wrap_time(max(0.0, t_s), RIG_STATUS_TIME_WRAP_S, 1e-3)
+        status = (int(out.in_contact), int(out.fault is not None), seq, out.plate_deflection_m, time_s)
+        send(self.bus, self._pack_status(t_s, status + tuple(toggles)), self.log)
+        send(self.bus, self._pack_force(t_s, out.force_xyz_n + (seq % 16,)), self.log)
         # the handle's gauge changes only when the operator acts: sent then, and once a second
         if handles != self._handle_sent or t_s - self._handle_sent_s >= HANDLE_HEARTBEAT_S - 1e-9:
             self._handle_sent, self._handle_sent_s = handles, t_s
-            self._send("RIG_HANDLE", t_s, seq=seq % 16, **handles)
+            send(self.bus, self._pack_handle(t_s, (*handles, seq % 16)), self.log)
 
 
 def run_rig_realtime(

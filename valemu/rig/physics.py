@@ -99,6 +99,12 @@ class Rig:
         self._rating_squared = params.force_rating_n * params.force_rating_n  # inf, never an overflow
         self._noise: list[list[float]] = []
         self._noise_next = 0
+        self._noisy = params.noise_v_rms > 0
+        self._no_noise = [0.0] * params.dof
+        self._floating = c.kind == "floating_mass"
+        # what every update reads (the parameters are frozen)
+        self._constants = (params.gauge_saturation_v, params.output_saturation_v, params.tool_gauge_gain_v_per_n,
+                           params.handle_gauge_gain_v_per_n, params.toggle_v)  # fmt: skip
         self.last_output: RigOutput | None = None
 
     # operator -----------------------------------------------------------------
@@ -180,24 +186,21 @@ class Rig:
         """Advance to `t_s`; `tool_pos_m` (x, y, z) None means no pose known yet (no contact)."""
         p = self.params
         tool = None if tool_pos_m is None else (float(tool_pos_m[0]), float(tool_pos_m[1]), float(tool_pos_m[2]))
-        if p.constraint.kind == "floating_mass":
+        if self._floating:
             # the tool is held where it was last seen until this update
             held = self._tool if self._tool is not None else tool
             self._advance_mass(t_s, None if held is None else np.array(held))
         self._tool = tool
         force, deflection, in_contact = self._contact(tool)
-        sat = p.gauge_saturation_v
-        rail = p.output_saturation_v
-        k_t, k_h = p.tool_gauge_gain_v_per_n, p.handle_gauge_gain_v_per_n
-        noise = self._noise_row() if p.noise_v_rms > 0 else [0.0] * p.dof
+        sat, rail, k_t, k_h, toggle_v = self._constants
+        noise = self._noise_row() if self._noisy else self._no_noise
         offset = p.offset_v + p.drift_v_per_s * t_s
-        toggle_v = p.toggle_v
         toggle, handle = self.toggle, self.handle_force_n
         fx, fy, fz = force
         channel_force, error = [], []
         saturated = False
-        for i, axis in enumerate(self._axes_t):
-            fc = fx * axis[0] + fy * axis[1] + fz * axis[2]
+        for i, (ax, ay, az) in enumerate(self._axes_t):
+            fc = fx * ax + fy * ay + fz * az
             tg = k_t * fc
             hg = k_h * handle[i]
             if tg > sat or tg < -sat or hg > sat or hg < -sat:

@@ -29,11 +29,11 @@ from valemu.bus import (
     CanLog,
     Codec,
     FrameError,
+    PoseSender,
     drain,
     open_bus,
     operator_cmd_signals,
     send,
-    tool_pose_frames,
 )
 from valemu.bus.codec import DEFAULT_DBC
 from valemu.controller.adc import Adc, AdcParams
@@ -74,7 +74,7 @@ class ControllerPort:
         self.bus_options = {**dict(bus_cfg.options), **session.options.bus_options}
         self.bus = open_bus(self.spec, **self.bus_options)
         session.closers.append(self.bus.shutdown)
-        self._pose_seq = 0
+        self._pose = PoseSender(self.codec)
         self._op_seq = 0
         self._toggle = [0, 0, 0]
         self._handle = [0.0, 0.0, 0.0]
@@ -112,10 +112,8 @@ class ControllerPort:
         send(self.bus, msg, self.log)
 
     def publish_pose(self, t: int, position_m: np.ndarray, q: np.ndarray) -> None:
-        xy, z = tool_pose_frames(self.codec, t / 1e9, self._pose_seq, position_m)
-        self._pose_seq += 1
-        self._send(xy)
-        self._send(z)
+        for frame in self._pose.frames(t / 1e9, position_m):
+            self._send(frame)
 
     def _sync(self, t: int) -> None:
         # the rig answers with its own time: the round trip and the two clocks' offset (a `sync` event)

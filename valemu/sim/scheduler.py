@@ -33,12 +33,8 @@ def s_to_ns(seconds: float) -> int:
 
 class Runnable(Protocol):
     t_ns: int
-
-    @property
-    def runnable(self) -> bool: ...
-
-    @property
-    def ended(self) -> bool: ...
+    blocked: bool  # waiting for an event to wake it
+    ended: bool
 
     def run_until(self, limit_ns: int) -> None: ...
 
@@ -65,12 +61,12 @@ class _Periodic:
 
     def fire(self, t: int) -> None:
         self.fn(t)
-        if self.event.cancelled:
+        event = self.event
+        if event.cancelled:
             return
-        self.k += 1
+        k = self.k = self.k + 1
         s = self.scheduler
-        nxt = self.start_ns + self.k * self.period_ns
-        heapq.heappush(s._heap, (nxt, self.prio, next(s._seq), self.event))
+        heapq.heappush(s._heap, (self.start_ns + k * self.period_ns, self.prio, next(s._seq), event))
 
 
 class Scheduler:
@@ -128,19 +124,24 @@ class Scheduler:
         """
         heap = self._heap
         pace = self._pace if self.realtime else None
+        pop = heapq.heappop
         while not self.stopped:
-            if task is not None and task.ended and not (linger is not None and linger()):
-                return "task ended"
-            next_t = heap[0][0] if heap else end_ns
-            if task is not None and task.runnable and task.t_ns < next_t and task.t_ns < end_ns:
-                if pace:
-                    pace(task.t_ns)
-                task.run_until(next_t if next_t < end_ns else end_ns)
-                continue
-            if not heap or next_t >= end_ns:
+            if task is not None:
+                if task.ended:
+                    if not (linger is not None and linger()):
+                        return "task ended"
+                elif not task.blocked:
+                    # the task runs while its clock is before the next event (and the end)
+                    limit = heap[0][0] if heap and heap[0][0] < end_ns else end_ns
+                    if task.t_ns < limit:
+                        if pace:
+                            pace(task.t_ns)
+                        task.run_until(limit)
+                        continue
+            if not heap or heap[0][0] >= end_ns:
                 self.now_ns = end_ns
                 return "duration"
-            t, _prio, _seq, ev = heapq.heappop(heap)
+            t, _prio, _seq, ev = pop(heap)
             if ev.cancelled:
                 continue
             self.now_ns = t
