@@ -40,33 +40,17 @@ class Runnable(Protocol):
 
 
 class _Event:
-    __slots__ = ("fn", "cancelled")
+    """One scheduled call; a periodic one (period_ns > 0) goes back on the heap after each run."""
 
-    def __init__(self, fn: Callable[[int], None]):
+    __slots__ = ("fn", "cancelled", "start_ns", "period_ns", "prio", "k")
+
+    def __init__(self, fn: Callable[[int], None], start_ns: int = 0, period_ns: int = 0, prio: int = 50):
         self.fn = fn
         self.cancelled = False
-
-
-class _Periodic:
-    __slots__ = ("scheduler", "fn", "start_ns", "period_ns", "prio", "k", "event")
-
-    def __init__(self, scheduler: Scheduler, fn, start_ns: int, period_ns: int, prio: int):
-        self.scheduler = scheduler
-        self.fn = fn
         self.start_ns = start_ns
         self.period_ns = period_ns
         self.prio = prio
-        self.k = 0
-        self.event = _Event(self.fire)
-
-    def fire(self, t: int) -> None:
-        self.fn(t)
-        event = self.event
-        if event.cancelled:
-            return
-        k = self.k = self.k + 1
-        s = self.scheduler
-        heapq.heappush(s._heap, (self.start_ns + k * self.period_ns, self.prio, next(s._seq), event))
+        self.k = 0  # runs so far (periodic)
 
 
 class Scheduler:
@@ -92,9 +76,9 @@ class Scheduler:
         """Run `fn(t)` at start, start + period, ... (exact integer times) until cancelled."""
         if period_ns <= 0:
             raise ValueError("period must be positive")
-        periodic = _Periodic(self, fn, start_ns, period_ns, prio)
-        heapq.heappush(self._heap, (start_ns, prio, next(self._seq), periodic.event))
-        return periodic.event
+        ev = _Event(fn, start_ns, period_ns, prio)
+        heapq.heappush(self._heap, (start_ns, prio, next(self._seq), ev))
+        return ev
 
     @staticmethod
     def cancel(ev: _Event) -> None:
@@ -124,7 +108,7 @@ class Scheduler:
         """
         heap = self._heap
         pace = self._pace if self.realtime else None
-        pop = heapq.heappop
+        pop, push, seq = heapq.heappop, heapq.heappush, self._seq
         while not self.stopped:
             if task is not None:
                 if task.ended:
@@ -148,4 +132,8 @@ class Scheduler:
             if pace:
                 pace(t)
             ev.fn(t)
+            if ev.period_ns and not ev.cancelled:
+                # the next run, at an exact multiple of the period from the start: no drift
+                k = ev.k = ev.k + 1
+                push(heap, (ev.start_ns + k * ev.period_ns, ev.prio, next(seq), ev))
         return self.stop_reason or "stopped"
