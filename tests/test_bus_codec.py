@@ -2,6 +2,8 @@
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from valemu.bus import Codec, FrameError, operator_cmd_signals, tool_pose_frames
 from valemu.errors import ValemuError
@@ -204,3 +206,25 @@ def test_a_packer_refuses_names_that_are_not_the_frames_signals(codec):
     pack = codec.packer("FORCE_ERROR", ("ch0_v", "ch1_v", "ch2_v"))
     with pytest.raises(FrameError, match="ch1_v"):  # a value that is not a number is named
         pack(0.0, (1.0, "x", 0.0))
+
+
+def _signal_values(codec, name, draw):
+    values = {}
+    for sig in codec.db.get_message_by_name(name).signals:
+        lo, hi = codec._ranges[name][sig.name]
+        values[sig.name] = draw(st.floats(lo, hi)) if sig.scale != 1 else draw(st.integers(int(lo), int(hi)))
+    return values
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_a_frame_encoded_here_decodes_as_cantools_decodes_its_payload(data):
+    """Encoding leaves the payload's decoded signals in the memo: the same values and types cantools gives."""
+    codec, fresh = Codec(), Codec()
+    name = data.draw(st.sampled_from(codec.frame_names()))
+    values = _signal_values(codec, name, data.draw)
+    msg = codec.encode(name, 0.0, **values)
+    got = codec.decode(msg)
+    want = fresh.decode(msg)
+    assert fresh.cantools_decodes == 1 and codec.cantools_decodes == 0
+    assert got == want and [type(v) for v in got[1].values()] == [type(v) for v in want[1].values()]

@@ -8,7 +8,11 @@ Both directions are memoised: a frame's payload is a pure function of its raw
 signal values (cantools' own physical-to-raw conversion), and its signals a
 pure function of its payload, so each distinct payload goes through cantools
 once. The rig's force error takes a few dozen distinct values while the tool
-stands still, which is most of a run. Decoded signal dicts are shared between
+stands still, which is most of a run. A payload packed here also enters the
+decode memo, with each raw value scaled by its signal's cantools conversion,
+which is what cantools' decode of those bytes gives (tests/test_bus_codec.py):
+the rig and the controller of one process share the codec, so a frame one
+sends the other decodes for free. Decoded signal dicts are shared between
 callers and must not be modified.
 """
 
@@ -285,6 +289,13 @@ class Codec:
             if len(payloads) >= _MEMO_LIMIT:
                 payloads.clear()
             payloads[raw] = data
+            # what decoding the payload gives: cantools unpacks the same raw values and
+            # scales each with its conversion, so a receiver in this process need not ask again
+            decoded = self._decoded
+            if len(decoded) >= _MEMO_LIMIT:
+                decoded.clear()
+            decoded[(plan.frame_id, plan.is_extended, data)] = (
+                plan.name, {n: c.raw_to_scaled(r, False) for n, c, r in zip(plan.names, plan.conversions, raw)})
         return Frame.make(0.0 if t_s is None else float(t_s), plan.frame_id, plan.is_extended, data)
 
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float | int]]:
