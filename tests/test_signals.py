@@ -46,3 +46,22 @@ def test_bits_names_the_first_signal_that_is_not_there(first, count, message):
         with pytest.raises(ValError) as err:
             bank.bits(first, count)
         assert err.value.message == "*Invalid argument*" and message in err.value.detail
+
+
+@given(ops=st.lists(st.tuples(st.sampled_from(["drive", "drive_bits", "force", "release", "signal"]),
+                              st.integers(0, 31), st.integers(0, 255)), max_size=30))  # fmt: skip
+def test_a_bits_read_is_never_stale_whatever_changed_in_between(ops):
+    bank = _bank()
+    for op, i, value in ops:
+        if op == "drive":
+            bank.drive_input(1001 + i, bool(value & 1))
+        elif op == "drive_bits":
+            bank.drive_bits(1001 + (i % 8), 8, value)
+        elif op == "force":
+            bank.force(1001 + i if value & 1 else -(1001 + i))
+        elif op == "release":
+            bank.release(1001 + i)
+        else:
+            bank.set_signal(1 + i if value & 1 else -(1 + i))
+        for first, count in ((1001, 8), (1005, 16), (1, 32)):
+            assert bank.bits(first, count) == sum(1 << k for k in range(count) if bank.state[first + k])

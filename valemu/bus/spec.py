@@ -102,8 +102,10 @@ def drain(bus: can.BusABC, log: CanLog | None = None) -> list[can.Message]:
     Unfiltered on purpose: with ``can_filters`` set, ``recv(timeout=0)`` stops at the
     first frame that does not match even when a matching one is queued behind it.
     """
-    frames: list[can.Message] = []
     rx_queue = getattr(bus, "queue", None) if isinstance(bus, VirtualBus) else None
+    if rx_queue is not None and not rx_queue.queue:
+        return []  # the common case of a poll: nothing came
+    frames: list[can.Message] = []
     if rx_queue is not None:
         # One thread feeds the virtual bus, so what is queued is exact: take it from the
         # bus's own queue, without the final empty recv, which costs as much as a full one,

@@ -27,7 +27,11 @@ class SignalBank:
         self.forced: dict[int, int] = {}
         self._kind = [self.ranges.kind(n) for n in range(top)]
         self.output_listeners: list[Callable[[int, bool], None]] = []
-        self._bits_ok: set[tuple[int, int]] = set()  # (first, count) of BITS ranges that exist
+        # every write to `state` goes through a method here and counts: a BITS read is
+        # kept (by first and count, ranges known to exist) with the count it was made
+        # at, and is good while the count stays
+        self.changes = 0
+        self._bits_read: dict[tuple[int, int], tuple[int, int]] = {}
 
     def _check(self, n: int) -> str:
         kind = self._kind[n] if 0 < n < len(self._kind) else None
@@ -46,6 +50,7 @@ class SignalBank:
         on = signed > 0
         if self.state[n] != on:
             self.state[n] = on
+            self.changes += 1
             if kind == "output":
                 for listener in self.output_listeners:
                     listener(n, on)
@@ -68,14 +73,19 @@ class SignalBank:
 
     def bits(self, first: int, count: int) -> int:
         """BITS(first, n): n signals from `first` (least significant bit)."""
-        if (first, count) not in self._bits_ok:
+        cached = self._bits_read.get((first, count))
+        if cached is not None:
+            if cached[0] == self.changes:
+                return cached[1]  # no signal has changed since this range was last read
+        else:  # a range not read before: are its signals there?
             if not 1 <= count <= 32:
                 raise ValError(INVALID_ARGUMENT, f"BITS of {count} signals")
             for n in range(first, first + count):
                 self._check(n)  # names the first signal that is not there
-            self._bits_ok.add((first, count))
         # the states (0 or 1 each), most significant first, read as a binary numeral
-        return int(self.state[first : first + count][::-1].translate(_BINARY_DIGITS), 2)
+        value = int(self.state[first : first + count][::-1].translate(_BINARY_DIGITS), 2)
+        self._bits_read[(first, count)] = (self.changes, value)
+        return value
 
     def set_bits(self, first: int, count: int, value: int) -> None:
         """BITS first, n = value: sets n outputs (or soft signals) from a value."""
@@ -94,6 +104,7 @@ class SignalBank:
         self.device[n] = on
         if n not in self.forced:
             self.state[n] = on
+            self.changes += 1
 
     def drive_bits(self, first: int, count: int, value: int) -> None:
         device, state, forced = self.device, self.state, self.forced
@@ -103,6 +114,7 @@ class SignalBank:
             device[n] = on
             if n not in forced:
                 state[n] = on
+        self.changes += 1
 
     def force(self, signed: int) -> None:
         n = abs(signed)
@@ -110,7 +122,9 @@ class SignalBank:
             raise ValError(INVALID_ARGUMENT, f"signal {n} is not an input")
         self.forced[n] = signed > 0
         self.state[n] = signed > 0
+        self.changes += 1
 
     def release(self, n: int) -> None:
         self.forced.pop(n, None)
         self.state[n] = self.device[n]
+        self.changes += 1

@@ -28,19 +28,23 @@ def _clean(v: Any) -> Any:
     cls = v.__class__
     if cls is int or cls is str or cls is bool or v is None:
         return v
-    if isinstance(v, float):
+    if cls is float:
         if not math.isfinite(v):
             return str(v)
         # 10 significant digits; float noise around zero (1e-30 degrees) is zero
         return float(f"{v:.10g}") if abs(v) > 1e-12 else 0.0
-    if isinstance(v, (np.floating,)):
-        return _clean(float(v))
-    if isinstance(v, (np.integer,)):
-        return int(v)
+    if cls is list or cls is tuple:
+        return [x if x.__class__ is int else _clean(x) for x in v]
     if isinstance(v, np.ndarray):
         return [_clean(x) for x in v.tolist()]
+    if isinstance(v, float):  # a float subclass, np.float64 among them
+        return _clean(float(v))
+    if isinstance(v, np.floating):
+        return _clean(float(v))
+    if isinstance(v, np.integer):
+        return int(v)
     if isinstance(v, (list, tuple)):
-        return [x if x.__class__ is int else _clean(x) for x in v]
+        return [_clean(x) for x in v]
     if isinstance(v, dict):
         return {k: _clean(x) for k, x in v.items()}
     return v
@@ -102,7 +106,6 @@ class JsonlTrace(Trace):
     def close(self) -> None:
         if not self._file.closed:
             self._file.close()
-
 
 
 def read_trace(path: str) -> list[dict]:
