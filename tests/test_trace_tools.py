@@ -6,6 +6,8 @@ import json
 
 import pytest
 from helpers import BARE, LISTING, forced_inputs_scenario, read_jsonl, run_cli
+from hypothesis import given
+from hypothesis import strategies as st
 
 from valemu.trace.diff import first_difference
 from valemu.trace.golden import assert_matches, write_golden
@@ -98,3 +100,19 @@ def test_plotting_an_empty_trace_says_so(tmp_path):
     empty.write_text("")
     rc, out, err = run_cli("plot", empty, "-o", tmp_path / "x.png")
     assert rc == 2 and "no events" in err and "Error" not in err
+
+
+_json_leaf = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=False, allow_infinity=False),
+                       st.text(max_size=12))  # fmt: skip
+_json_value = st.recursive(_json_leaf, lambda kids: st.lists(kids, max_size=4) | st.dictionaries(
+    st.text(max_size=6), kids, max_size=4), max_leaves=12)  # fmt: skip
+
+
+@given(record=st.dictionaries(st.text(max_size=8), _json_value, max_size=6))
+def test_the_line_encoder_writes_what_the_json_encoder_writes(record):
+    from valemu.trace.writer import _encode_json
+
+    reference = json.JSONEncoder(ensure_ascii=False, check_circular=False).encode
+    assert _encode_json(record) == reference(record)
+    with pytest.raises(TypeError):
+        _encode_json({"t": 0.0, "x": object()})

@@ -14,14 +14,44 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable
 from typing import IO, Any
 
 import numpy as np
 
 TRACE_VERSION = 1
 _FLUSH_AT = frozenset({"start", "error", "fault", "end"})
-# one encoder for every line: json.dumps with any option builds a new one per call
-_encode_json = json.JSONEncoder(ensure_ascii=False, check_circular=False).encode
+
+
+def _line_encoder() -> Callable[[Any], str]:
+    """`JSONEncoder(ensure_ascii=False, check_circular=False).encode`, set up once.
+
+    `encode` builds CPython's C encoder anew at every call, which costs more
+    than encoding a trace line's few numbers. Here it is built once, with the
+    arguments `encode` gives it, and checked against `encode` on a sample
+    line; where the C encoder is missing or differs, `encode` itself.
+    """
+    encoder = json.JSONEncoder(ensure_ascii=False, check_circular=False)
+    try:
+        from json.encoder import c_make_encoder, encode_basestring
+
+        c_encode = c_make_encoder(
+            None, encoder.default, encode_basestring, None, encoder.key_separator,
+            encoder.item_separator, encoder.sort_keys, encoder.skipkeys, encoder.allow_nan,
+        )  # fmt: skip
+
+        def encode(o: Any) -> str:
+            return "".join(c_encode(o, 0))
+
+        sample = {"t": 0.005, "ev": "x", "s": 'é"\n\\', "l": [1, -2.5, True, None, []], "d": {"k": "NaN"}}
+        if encode(sample) == encoder.encode(sample):
+            return encode
+    except Exception:  # no C encoder (ImportError), another signature (TypeError)
+        pass
+    return encoder.encode
+
+
+_encode_json = _line_encoder()  # one encoder for every line
 
 
 def _clean(v: Any) -> Any:
