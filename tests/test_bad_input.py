@@ -34,6 +34,9 @@ def _run_bench(bench: str, *extra: str):
          "rig.constraint.stiffness_n_per_m", ""),
         ("[wheels]\nn = 4\n", "wheels", "unknown key"),
         ("[bus]\ndbc = 'nosuch.dbc'\n", "bus.dbc", "no such file"),
+        ("[bus]\nspec = 'udp_multicast:x'\n", "bus.spec", "leave the machine"),
+        ("[bus]\nspec = 'nosuch:x'\n", "bus.spec", "unknown interface 'nosuch'"),
+        ("[bus]\nspec = 'remote:ws://10.0.0.1:80/'\n", "bus.spec", "loopback"),
     ],
 )
 def test_a_bad_bench_names_the_file_and_the_key(tmp_path, text, key, words):

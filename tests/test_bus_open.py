@@ -99,6 +99,9 @@ def test_socketcan_vcan0_exchanges_frames():
         ("udp_multicast:239.0.0.1", "udp_multicast"),
         ("UDP_MULTICAST:ff15:7079:7468:6f6e:6465:6d6f:6d63:6173", "leave the machine"),
         ("remote:ws://10.0.0.1:5000/", "loopback"),
+        ("remote:ws://127.0.0.1:x@example.com/", "loopback"),  # user info, then another host
+        ("remote:ws://127.0.0.1.example.com:5000/", "loopback"),
+        ("remote:not a url", "loopback"),
     ],
 )
 def test_a_bad_spec_is_a_config_error_naming_the_option(spec, match):
@@ -161,3 +164,18 @@ def test_a_failing_send_is_a_bus_error_naming_the_frame():
     finally:
         a.shutdown()
         b.shutdown()
+
+
+def test_the_known_interfaces_listed_leave_out_the_forbidden_one():
+    with pytest.raises(ConfigError) as info:
+        open_bus("nosuchbus:x")
+    assert "virtual" in info.value.message and "udp_multicast" not in info.value.message
+
+
+def test_a_bad_spec_is_named_before_the_missing_realtime(tmp_path):
+    """--bus with an unknown or forbidden interface says so, not that --realtime is missing."""
+    from helpers import LISTING, run_cli
+
+    for spec, match in (("foo:bar", "unknown interface 'foo'"), ("udp_multicast:x", "leave the machine")):
+        rc, out, err = run_cli("run", LISTING, "--bus", spec, "--duration", "1")
+        assert rc == 2 and match in err and "--realtime" not in err, err

@@ -174,3 +174,14 @@ def test_arm_move_out_of_reach_is_the_val_error_and_exit_1():
 def test_bad_arm_arguments_are_a_message_and_exit_2(argv):
     rc, out, err = run_cli(*argv)
     assert rc == 2 and err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("program", ["departs 200\n", "departs 200\ndeparts 10\n"])
+def test_a_duration_that_ends_a_motion_brakes_the_arm_and_says_duration(tmp_path, program):
+    """Whether the program has ended (one motion) or waits for the next (two), the duration stops the arm."""
+    rc, out, err, ev = _run(tmp_path, program, PUMA, "--duration", "0.2")
+    assert rc == 0, err
+    arrive = [e for e in ev if e["ev"] == "arrive"]
+    assert arrive and arrive[-1]["stopped"] is True and arrive[-1]["reason"] == "brake"
+    assert ev[-1]["ev"] == "end" and ev[-1]["reason"] == "duration" and ev[-1]["t"] == 0.2
+    assert not any(e["ev"] == "sample" and e["t"] > 0.2 for e in ev)

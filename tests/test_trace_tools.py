@@ -49,9 +49,12 @@ def test_diff_of_a_file_that_is_not_a_trace_is_a_message_and_exit_2(tmp_path):
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"t": 0, "ev": "start"}\nnot json\n')
     rc, out, err = run_cli("diff", bad, bad)
-    assert rc == 2 and "bad.jsonl:2" in err
+    assert rc == 2 and "bad.jsonl: line 2: not a JSON line" in err and err.count("bad.jsonl") == 1
     rc, out, err = run_cli("diff", tmp_path / "none.jsonl", bad)
     assert rc == 2 and "no such file" in err
+    for tolerance in ("-1", "nan", "x"):
+        rc, out, err = run_cli("diff", bad, bad, "--tolerance", tolerance)
+        assert rc == 2 and "--tolerance" in err and "Traceback" not in err
 
 
 def test_golden_trace_mismatch_names_the_first_difference(tmp_path):
@@ -116,3 +119,25 @@ def test_the_line_encoder_writes_what_the_json_encoder_writes(record):
     assert _encode_json(record) == reference(record)
     with pytest.raises(TypeError):
         _encode_json({"t": 0.0, "x": object()})
+
+
+def test_a_terminal_closed_early_ends_the_run_and_the_trace_says_so(tmp_path):
+    """`valemu run ... | head -2`: exit 1, no message, and the trace ends with `end` reason `stdout closed`."""
+    import subprocess
+    import sys
+
+    program = tmp_path / "talk.v2"
+    program.write_text("10 type 'hello'\n   goto 10\n")
+    trace = tmp_path / "t.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "valemu", "run", str(program), "--trace", str(trace), "--duration", "1000"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert proc.stdout.readline() == "hello\n"
+    proc.stdout.close()
+    rc = proc.wait(timeout=60)
+    err = proc.stderr.read()
+    proc.stderr.close()
+    assert rc == 1 and err == ""
+    events = read_jsonl(trace)
+    assert events[-1]["ev"] == "end" and events[-1]["reason"] == "stdout closed"

@@ -19,6 +19,17 @@ def positive_float(text: str) -> float:
     return v
 
 
+def non_negative_float(text: str) -> float:
+    """A finite number, zero or more (tolerances)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v >= 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0: {text!r}")
+    return v
+
+
 def seconds(text: str) -> float:
     """A positive time in seconds, at most MAX_SECONDS (durations, ticks)."""
     v = positive_float(text)

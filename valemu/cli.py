@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import IO
 
 from valemu import __version__
-from valemu.argtypes import bus_option, port_number, seconds, whole_number
+from valemu.argtypes import bus_option, non_negative_float, port_number, seconds, whole_number
 from valemu.errors import ConfigError, ValemuError
 
 EXIT_OK, EXIT_RUNTIME, EXIT_LOAD, EXIT_INTERNAL = 0, 1, 2, 3
@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     df.add_argument("expected", metavar="EXPECTED.jsonl")
     df.add_argument("actual", metavar="ACTUAL.jsonl")
     df.add_argument("--ignore", action="append", default=[], metavar="FIELD", help="a field to leave out (repeat)")
-    df.add_argument("--tolerance", type=float, default=0.0, help="absolute tolerance for numbers")
+    df.add_argument("--tolerance", type=non_negative_float, default=0.0, help="absolute tolerance for numbers")
 
     from valemu.analysis.cli import add_parsers as add_analysis_parsers  # sweep, hydraulic
 

@@ -9,6 +9,7 @@ in virtual time a frame's timestamp is the sender's sim time.
 
 from __future__ import annotations
 
+import urllib.parse
 from typing import TYPE_CHECKING, Any
 
 import can
@@ -33,16 +34,12 @@ _PRESERVES_TIMESTAMPS = {"virtual", "remote"}
 RESERVED_OPTIONS = frozenset({"channel", "interface", "bustype", "context", "ignore_config", "config"})
 
 
-def open_bus(spec: str, **kw: Any) -> can.BusABC:
-    """Open the bus named by `spec`; extra keyword arguments go to `can.Bus`.
+def check_spec(spec: str) -> tuple[str, str]:
+    """(interface, channel) of a bus spec, or ``ConfigError("--bus", spec, reason)``.
 
-    The keyword arguments are the interface's options (`bitrate=500000` for
-    most hardware; `[bus] options` and `--bus-option`). A spec that cannot be
-    opened raises ``ConfigError("--bus", spec, reason)``.
+    What can be told without opening the bus: the form, an interface python-can
+    knows and valemu allows, a remote hub on loopback.
     """
-    reserved = sorted(RESERVED_OPTIONS & kw.keys())
-    if reserved:
-        raise ConfigError("--bus-option", reserved[0], "is given by the bus spec INTERFACE:CHANNEL, not as an option")
     if not isinstance(spec, str) or ":" not in spec:
         raise ConfigError(
             _SPEC_KEY,
@@ -57,14 +54,31 @@ def open_bus(spec: str, **kw: Any) -> can.BusABC:
     if interface in _FORBIDDEN:
         raise ConfigError(_SPEC_KEY, spec, _FORBIDDEN[interface])
     if interface not in can.VALID_INTERFACES:
-        known = ", ".join(sorted(can.VALID_INTERFACES))
+        known = ", ".join(sorted(set(can.VALID_INTERFACES) - _FORBIDDEN.keys()))
         raise ConfigError(_SPEC_KEY, spec, f"unknown interface {interface!r}; known: {known}")
     if interface == "remote":
-        host = channel.split("://", 1)[-1].split("/", 1)[0].rsplit(":", 1)[0].strip("[]")
+        try:
+            host = urllib.parse.urlsplit(channel.strip()).hostname
+        except ValueError:
+            host = None
         if host not in ("127.0.0.1", "localhost", "::1"):
             raise ConfigError(
                 _SPEC_KEY, spec, "a remote hub must be on loopback (ws://127.0.0.1:PORT/)"
             )
+    return interface, channel
+
+
+def open_bus(spec: str, **kw: Any) -> can.BusABC:
+    """Open the bus named by `spec`; extra keyword arguments go to `can.Bus`.
+
+    The keyword arguments are the interface's options (`bitrate=500000` for
+    most hardware; `[bus] options` and `--bus-option`). A spec that cannot be
+    opened raises ``ConfigError("--bus", spec, reason)``.
+    """
+    reserved = sorted(RESERVED_OPTIONS & kw.keys())
+    if reserved:
+        raise ConfigError("--bus-option", reserved[0], "is given by the bus spec INTERFACE:CHANNEL, not as an option")
+    interface, channel = check_spec(spec)
     options = dict(kw)
     if interface in _PRESERVES_TIMESTAMPS:
         options.setdefault("preserve_timestamps", True)

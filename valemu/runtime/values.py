@@ -221,8 +221,8 @@ PURE_FUNCTIONS: dict[str, tuple[object, int, int, bool]] = {
     "int": (_int, 1, 1, True),
     "fract": (_fract, 1, 1, True),
     "sign": (_sign, 1, 1, True),
-    "max": (max, 1, 1_000_000, True),
-    "min": (min, 1, 1_000_000, True),
+    "max": (lambda *xs: max(xs), 1, 1_000_000, True),  # of the arguments: MAX(7) is 7
+    "min": (lambda *xs: min(xs), 1, 1_000_000, True),
     "sin": (lambda x: math.sin(math.radians(x)), 1, 1, True),
     "cos": (lambda x: math.cos(math.radians(x)), 1, 1, True),
     "tan": (_tan, 1, 1, True),

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from valemu.bus.spec import RESERVED_OPTIONS
+from valemu.bus.spec import RESERVED_OPTIONS, check_spec
 from valemu.controller.machine import ControllerConfig
 from valemu.controller.signals import SignalRanges
 from valemu.controller.terminal import TerminalConfig
@@ -153,7 +153,12 @@ def _device_sections(top: Table, path: str) -> dict[str, Any]:
                     raise options.error(key, f"an interface option is a boolean, number or string, not {value!r}")
                 opts.append((key, value))
             options.finish()
-        sections["bus"] = BusConfig(spec=bus.string("spec", BusConfig.spec), dbc=dbc or None, options=tuple(opts))
+        spec = bus.string("spec", BusConfig.spec)
+        try:
+            check_spec(spec)
+        except ConfigError as e:
+            raise bus.error("spec", f"{spec}: {e.message}") from None
+        sections["bus"] = BusConfig(spec=spec, dbc=dbc or None, options=tuple(opts))
         bus.finish()
     rig, adc = sections.get("rig"), sections.get("adc")
     if rig is not None and adc is None:

@@ -36,6 +36,7 @@ from valemu.bus import (
     send,
 )
 from valemu.bus.codec import DEFAULT_DBC
+from valemu.bus.spec import check_spec
 from valemu.controller.adc import Adc, AdcParams
 from valemu.errors import ConfigError
 from valemu.rig import FaultCode, Rig, RigNode, RigParams
@@ -257,6 +258,7 @@ def wire(session: Any) -> None:
         bus_cfg = dataclasses.replace(bus_cfg, spec=f"{bus_cfg.spec}-{next(_channel_ids)}")
         session.options.bus_spec = bus_cfg.spec
     spec = session.options.bus_spec or bus_cfg.spec
+    check_spec(spec)  # an unknown or forbidden interface is said first
     if not spec.startswith("virtual:") and not session.options.realtime:
         raise ConfigError("--bus", spec, "a rig on another process or real hardware needs --realtime")
     port = ControllerPort(session, adc_params, rig_params, bus_cfg, shown_spec)

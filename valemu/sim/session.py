@@ -267,8 +267,17 @@ class Session:
             unit = self.controller.motion_unit
             task = self.task
             assert task is not None
-            reason = self.run_task(task, end_ns)
-            if unit is not None and (task.error is not None or not task.ended):
+            try:
+                reason = self.run_task(task, end_ns)
+            except BrokenPipeError:  # whoever read the terminal went away (`| head`): the run stops here
+                if unit is not None:
+                    unit.brake(self.scheduler.now_ns)
+                self.trace.emit(max(self.scheduler.now_ns, task.t_ns), "end", reason="stdout closed",
+                                steps=task.steps_run)  # fmt: skip
+                raise
+            # the duration can end a motion the program started before it ended
+            cut_short = reason == "duration" and unit is not None and unit.busy
+            if unit is not None and (task.error is not None or not task.ended or cut_short):
                 unit.brake(self.scheduler.now_ns)
             t_end = max(self.scheduler.now_ns, task.t_ns)
             if task.error is not None:
@@ -276,7 +285,7 @@ class Session:
             elif self._fault is not None:
                 self.terminal.write(self._fault + "\n")
                 result = RunResult(1, "fault", self._fault)
-            elif task.ended:
+            elif task.ended and not cut_short:
                 result = RunResult(0, task.end_reason or "end")
             else:
                 result = RunResult(0, reason)

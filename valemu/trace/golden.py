@@ -35,7 +35,10 @@ def assert_matches(
         return
     if not Path(golden_path).exists():
         raise AssertionError(f"no golden trace {golden_path}: run with VALEMU_UPDATE_GOLDEN=1 to create it, then review it")
-    expected = read_trace(str(golden_path))
+    try:
+        expected = read_trace(str(golden_path))
+    except ValueError as e:
+        raise AssertionError(f"{golden_path}: {e}") from None
     d = first_difference(expected, events, ignore, tolerance)
     if d is not None:
         raise AssertionError(d.describe(str(golden_path), "this run"))

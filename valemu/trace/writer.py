@@ -139,7 +139,7 @@ class JsonlTrace(Trace):
 
 
 def read_trace(path: str) -> list[dict]:
-    """Read a JSON-lines trace; a bad line is a ValueError naming the line."""
+    """Read a JSON-lines trace; a bad line is a ValueError naming the line (callers name the file)."""
     out = []
     with open(path, encoding="utf-8") as f:
         for n, line in enumerate(f, 1):
@@ -148,5 +148,5 @@ def read_trace(path: str) -> list[dict]:
             try:
                 out.append(json.loads(line))
             except json.JSONDecodeError as e:
-                raise ValueError(f"{path}:{n}: not a JSON line: {e.msg}") from None
+                raise ValueError(f"line {n}: not a JSON line: {e.msg}") from None
     return out
