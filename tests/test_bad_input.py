@@ -24,7 +24,7 @@ def _run_bench(bench: str, *extra: str):
         ("[controller]\nstep_cost_s = 'fast'\n", "controller.step_cost_s", "expected a number"),
         ("[controller]\nstep_cots_s = 0.001\n", "controller.step_cots_s", "unknown key"),
         ("[controller]\noutputs = [1, 1200]\n", "controller.outputs", "overlap"),
-        ("[terminal]\nbaud = 0\n", "terminal.baud", "> 0"),
+        ("[terminal]\nbaud = 0\n", "terminal.baud", ">= 1"),
         ("[arm]\nrobot = 'kuka'\n", "arm.robot", "known robots"),
         ("[arm]\nstart_joints_deg = [0, 0, 0]\n", "arm.start_joints_deg", "6 joints"),
         ("[arm]\ntool = [0, 0, 1]\n", "arm.tool", "6 numbers"),

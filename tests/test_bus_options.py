@@ -78,3 +78,12 @@ def test_an_interface_that_fails_to_send_stops_the_run_as_a_fault(tmp_path):
     ev = read_jsonl(trace)
     assert ev[-2]["ev"] == "fault" and ev[-2]["code"] == "CAN_ERROR"
     assert ev[-1] == {"t": ev[-2]["t"], "ev": "end", "reason": "fault", "steps": ev[-1]["steps"]}
+
+
+def test_a_receive_queue_too_small_for_a_period_is_a_can_error_not_a_hang(tmp_path):
+    """A bounded virtual queue fills within one period; in lockstep nobody drains it while a send waits."""
+    trace = tmp_path / "t.jsonl"
+    rc, out, err = run_cli("run", LISTING, "--input", "1", "--duration", "0.5", "--trace", trace,
+                           "--bus-option", "rx_queue_size=1")  # fmt: skip
+    assert rc == 1 and "queue is full" in err and "rx_queue_size" in err
+    assert read_jsonl(trace)[-1]["reason"] == "fault"

@@ -38,6 +38,14 @@ def seconds(text: str) -> float:
     return v
 
 
+def tick_seconds(text: str) -> float:
+    """A tick of the trajectory generator or controller: 1 ms to 10 s."""
+    v = positive_float(text)
+    if not 1e-3 <= v <= 10.0:
+        raise argparse.ArgumentTypeError(f"a tick is 0.001 to 10 s: {text!r}")
+    return v
+
+
 def option_value(text: str) -> bool | int | float | str:
     """A KEY=VALUE option's value: true/false, a whole number (0x.. too), a number, else the text."""
     low = text.strip().lower()

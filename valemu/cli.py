@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import IO
 
 from valemu import __version__
-from valemu.argtypes import bus_option, non_negative_float, port_number, seconds, whole_number
+from valemu.argtypes import bus_option, non_negative_float, port_number, seconds, tick_seconds, whole_number
 from valemu.errors import ConfigError, ValemuError
 
 EXIT_OK, EXIT_RUNTIME, EXIT_LOAD, EXIT_INTERNAL = 0, 1, 2, 3
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--q", required=True, metavar="Q1,Q2,...", help="joint angles (radians, or degrees with --deg)")
         q.add_argument("--deg", action="store_true", help="joint angles in degrees")
     mv.add_argument("--do", required=True, metavar="INSTRUCTION", help='e.g. "DEPARTS -50"')
-    mv.add_argument("--tick", type=seconds, default=0.028, metavar="SECONDS")
+    mv.add_argument("--tick", type=tick_seconds, default=0.028, metavar="SECONDS")
 
     dev = sub.add_parser("device", help="run a device as its own process on a CAN bus")
     dev_sub = dev.add_subparsers(dest="device", metavar="DEVICE", parser_class=_Parser)

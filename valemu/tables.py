@@ -11,6 +11,7 @@ layer that reads a bench section (sim, rig, the ADC) uses this one reader.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -18,6 +19,9 @@ from typing import Any
 from valemu.errors import ConfigError
 
 MAX_SECONDS = 1e9  # about 31 years: a time in seconds above it is a typo (and overflows nanoseconds)
+MIN_PERIOD_S = 1e-4  # the shortest period of device work (ADC, rig, pose, ticks): 10 kHz
+# a key ending in _s is a time in seconds unless _s ends a rate: cart_speed_mm_s, drift_v_per_s
+_RATE_KEY = re.compile(r"_(mm|m|deg|rad|v|n|per)_s$")
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -99,7 +103,7 @@ class Table:
             raise self.error(name, f"must be >= 0, got {value:g}")
         if min is not None and value < min:
             raise self.error(name, f"must be >= {min:g}, got {value:g}")
-        if max is None and name.endswith("_s") and value > MAX_SECONDS:
+        if max is None and name.endswith("_s") and not _RATE_KEY.search(name) and value > MAX_SECONDS:
             raise self.error(name, f"a time in seconds is at most {MAX_SECONDS:g}, got {value:g}")
         if max is not None and value > max:
             raise self.error(name, f"must be <= {max:g}, got {value:g}")

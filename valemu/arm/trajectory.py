@@ -108,8 +108,22 @@ def _path_profile(axes: list[tuple[float, float, float]]) -> TrapezoidProfile:
     return trapezoid_profile(1.0, speed, accel)
 
 
+MAX_MOTION_TICKS = 100_000  # about 47 minutes at 28 ms: a longer motion is a speed or limit set by mistake
+
+
 def _tick_count(duration_s: float, tick_s: float) -> int:
-    return max(1, math.ceil(duration_s / tick_s - _TICK_EPS))
+    return max(1, math.ceil(min(duration_s / tick_s, 1e18) - _TICK_EPS))
+
+
+def _too_long(traj: Trajectory, n: int) -> bool:
+    """Refuse (in `traj.error`) a motion of more than MAX_MOTION_TICKS ticks: its samples are planned ahead."""
+    if n <= MAX_MOTION_TICKS:
+        return False
+    traj.error = OutOfRange(
+        f"the motion would take {traj.duration_s:.4g} s, more than {MAX_MOTION_TICKS} trajectory ticks "
+        f"(a speed or motion limit too low)"
+    )
+    return True
 
 
 def plan_joint(
@@ -136,6 +150,8 @@ def plan_joint(
     profile = _path_profile([(abs(float(d)), speed, accel) for d in delta])
     n = _tick_count(profile.duration_s, tick_s)
     traj = Trajectory("joint", [], profile.duration_s, n * tick_s, None, tick_s, q0)
+    if _too_long(traj, n):
+        return traj
     try:
         robot.check_limits(q1)
     except OutOfRange as e:
@@ -196,6 +212,8 @@ def plan_straight(
     )
     n = _tick_count(profile.duration_s, tick_s)
     traj = Trajectory("straight", [], profile.duration_s, n * tick_s, None, tick_s, q0)
+    if _too_long(traj, n):
+        return traj
 
     start_config = robot.config_of(q0)
     if config is not None and start_config is not None and config != start_config:

@@ -102,9 +102,16 @@ def send(bus: can.BusABC, msg: can.Message, log: CanLog | None = None) -> None:
     or a frame no node acknowledges, or a driver's own exception) is `BusError`.
     """
     try:
-        bus.send(msg)
+        if isinstance(bus, VirtualBus):
+            # a receiver whose queue is full (rx_queue_size) drains only at its next poll,
+            # which in lockstep cannot come while this send waits: fail at once instead
+            bus.send(msg, timeout=0)
+        else:
+            bus.send(msg)
     except Exception as exc:  # each interface fails in its own way; the user needs the reason
         reason = str(exc) or type(exc).__name__
+        if isinstance(bus, VirtualBus) and isinstance(exc, can.CanOperationError):
+            reason += " (a receiver's queue is full: rx_queue_size is too small for a period's frames)"
         raise BusError(f"cannot send frame 0x{msg.arbitration_id:X}: {reason}") from exc
     if log is not None:
         log.sent(msg)

@@ -14,7 +14,7 @@ from typing import Any
 
 import can
 
-from valemu.tables import Table
+from valemu.tables import MIN_PERIOD_S, Table
 
 FRAME = "FORCE_ERROR"
 _CHANNEL_SIGNALS = ("ch0_v", "ch1_v", "ch2_v")
@@ -45,7 +45,7 @@ class AdcParams:
         v_max = t.number("v_max", 5.0)
         if not v_max > v_min:
             raise t.error("v_max", f"must be > v_min ({v_min:g} V), got {v_max:g}")
-        period = t.number("period_s", 0.005, positive=True)
+        period = t.number("period_s", 0.005, min=MIN_PERIOD_S)
         first_input = t.integer("first_input", 1001, min=1, max=65535)
         enable_output = t.integer("enable_output", 1, min=0, max=65535)
         select = t.raw("select_outputs", [5, 6])

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from valemu.errors import ConfigError
-from valemu.tables import Table
+from valemu.tables import MIN_PERIOD_S, Table
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -72,7 +72,7 @@ class ConstraintParams:
             )
         if kind == "floating_mass":
             mass = r.number("mass_kg", 10.0, positive=True)
-            step = r.number("integration_step_s", 1e-4, positive=True)
+            step = r.number("integration_step_s", 1e-4, min=1e-6)
         else:
             r.forbid("mass_kg", "only used by kind 'floating_mass'")
             r.forbid("integration_step_s", "only used by kind 'floating_mass'")
@@ -119,8 +119,8 @@ class RigParams:
         names `file` and the dotted key of the first thing wrong."""
         r = Table(table, file, key_prefix)
         dof = r.integer("dof", 1, choices=(1, 3))
-        update = r.number("update_period_s", 0.001, positive=True)
-        status = r.number("status_period_s", 0.01, positive=True)
+        update = r.number("update_period_s", 0.001, min=MIN_PERIOD_S)
+        status = r.number("status_period_s", 0.01, min=MIN_PERIOD_S)
         if status < update:
             raise r.error("status_period_s", f"must be >= update_period_s ({update:g} s)")
         values = {

@@ -20,7 +20,10 @@ from valemu.controller.machine import ControllerConfig
 from valemu.controller.signals import SignalRanges
 from valemu.controller.terminal import TerminalConfig
 from valemu.errors import ConfigError
-from valemu.tables import Table, load_toml
+from valemu.tables import MIN_PERIOD_S, Table, load_toml
+
+MIN_TICK_S = 1e-3  # the controller's and the trajectory generator's ticks: 1 ms or more
+MIN_LIMIT = 1e-3  # a speed (mm/s, deg/s) or acceleration limit; a motion's ticks are capped too
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEVICES = os.path.join(ROOT, "devices")
@@ -69,7 +72,7 @@ def _controller(t: Table | None) -> ControllerConfig:
     cfg = ControllerConfig(
         # at least a microsecond: a step that costs nothing lets a VAL II loop run for ever at one instant
         step_cost_s=t.number("step_cost_s", d.step_cost_s, min=1e-6, max=1.0),
-        tick_s=t.number("tick_s", d.tick_s, positive=True, max=10.0),
+        tick_s=t.number("tick_s", d.tick_s, min=MIN_TICK_S, max=10.0),
         ranges=ranges,
         timers=t.integer("timers", d.timers, min=1, max=100),
     )
@@ -82,7 +85,7 @@ def _terminal(t: Table | None) -> TerminalConfig:
         return TerminalConfig()
     d = TerminalConfig()
     cfg = TerminalConfig(
-        baud=t.number("baud", d.baud, positive=True),
+        baud=t.number("baud", d.baud, min=1.0),
         bits_per_char=t.integer("bits_per_char", d.bits_per_char, min=1, max=64),
     )
     t.finish()
@@ -109,15 +112,15 @@ def _arm(t: Table | None) -> ArmConfig | None:
     if limits_t is not None:
         for k in _LIMIT_KEYS:
             if limits_t.has(k):
-                limits[k] = limits_t.number(k, positive=True)
+                limits[k] = limits_t.number(k, min=MIN_LIMIT)
         limits_t.finish()
     cfg = ArmConfig(
         robot=t.string("robot", d.robot),
         tool_xyzoat=tuple(t.numbers("tool", 6, default=list(d.tool_xyzoat))),
         start_joints_deg=tuple(start) if start is not None else None,
-        trajectory_tick_s=t.number("trajectory_tick_s", d.trajectory_tick_s, positive=True, max=1.0),
+        trajectory_tick_s=t.number("trajectory_tick_s", d.trajectory_tick_s, min=MIN_TICK_S, max=1.0),
         monitor_speed_percent=t.number("monitor_speed_percent", d.monitor_speed_percent, positive=True, max=100.0),
-        pose_period_s=t.number("pose_period_s", d.pose_period_s, positive=True, max=1.0),
+        pose_period_s=t.number("pose_period_s", d.pose_period_s, min=MIN_PERIOD_S, max=1.0),
         limits=limits,
     )
     t.finish()
