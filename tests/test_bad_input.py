@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
-from helpers import BARE, DEVICES, LISTING, run_cli
+from helpers import BARE, DEVICES, LISTING, read_jsonl, run_cli
 
 
 def _bench(tmp_path, text: str) -> str:
@@ -28,6 +30,7 @@ def _run_bench(bench: str, *extra: str):
         ("[arm]\nrobot = 'kuka'\n", "arm.robot", "known robots"),
         ("[arm]\nstart_joints_deg = [0, 0, 0]\n", "arm.start_joints_deg", "6 joints"),
         ("[arm]\ntool = [0, 0, 1]\n", "arm.tool", "6 numbers"),
+        ("[arm]\ntool = [0, 0, 1e20, 0, 0, 0]\n", "arm.tool", "at most 10000 mm"),
         ("[rig]\ndof = 1\n", "adc", "needs an [adc]"),
         ("[adc]\nbits = 40\n", "adc.bits", "1..16"),
         ("[adc]\n[rig.constraint]\nkind = 'plate'\nposition_m = [0, 0, 0]\nstiffness_n_per_m = -5\n",
@@ -164,3 +167,60 @@ def test_a_huge_force_rating_is_no_overflow(tmp_path):
     path.write_text(text.replace('dbc = "force_override.dbc"', f'dbc = "{DEVICES / "force_override.dbc"}"'))
     rc, out, err = run_cli("run", LISTING, "--input", "1", "--input", "2", "--duration", "0.5", "--bench", path)
     assert rc == 0, err
+
+
+@pytest.mark.parametrize("option", ["--trace", "--can-log"])
+def test_an_output_that_is_an_input_or_the_other_output_is_refused(tmp_path, option):
+    program = tmp_path / "p.v2"
+    program.write_text("type 1\n")
+    text = program.read_text()
+    rc, out, err = run_cli("run", program, "--bench", BARE, option, program)
+    assert rc == 2 and "would be overwritten" in err and program.read_text() == text
+    rc, out, err = run_cli("run", LISTING, "--input", "1", "--duration", "0.1", "--trace", tmp_path / "x",
+                           "--can-log", tmp_path / "x")  # fmt: skip
+    assert rc == 2 and "--can-log" in err and "is also --trace" in err
+    rc, out, err = run_cli("run", program, "--bench", BARE, option, "")
+    assert rc == 2 and "empty file name" in err
+
+
+def test_an_interface_name_in_capitals_is_the_same_interface(tmp_path):
+    rc, out, err = run_cli("run", LISTING, "--input", "1", "--duration", "0.1", "--bus", "VIRTUAL:caps")
+    assert rc == 0, err
+
+
+def test_a_tool_point_beyond_the_wire_s_range_is_a_fault_with_the_trace_ended(tmp_path):
+    program = tmp_path / "far.v2"
+    program.write_text("tool trans(0,0,200000)\ndeparts 1\n")
+    trace = tmp_path / "t.jsonl"
+    rc, out, err = run_cli("run", program, "--trace", trace, "--duration", "2")
+    assert rc == 1 and "the tool position cannot be sent" in err
+    ev = read_jsonl(trace)
+    assert [e["ev"] for e in ev[-3:]] == ["fault", "arrive", "end"] and ev[-3]["code"] == "CAN_ERROR"
+
+
+@pytest.mark.parametrize("line, words", [
+    ("[1, 2]", "not a trace event"), ('"str"', "not a trace event"), ('{"ev": "x"}', "number `t`"),
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+])  # fmt: skip
+def test_a_trace_line_that_is_not_an_event_is_named(tmp_path, line, words):
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"t": 0.0, "ev": "start"}\n' + line + "\n")
+    for argv in (["diff", bad, bad], ["plot", bad, "-o", tmp_path / "p.png"]):
+        rc, out, err = run_cli(*argv)
+        assert rc == 2 and "line 2" in err and words in err and "internal error" not in err, err
+
+
+def test_a_toml_file_nested_too_deeply_or_not_a_regular_file_is_named(tmp_path):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
+    for argv in (["run", LISTING, "--bench", deep], ["run", LISTING, "--bench", BARE, "--scenario", deep],
+                 ["run", LISTING, "--bench", "/dev/zero"]):  # fmt: skip
+        rc, out, err = run_cli(*argv)
+        assert rc == 2 and ("nested too deeply" in err or "not a regular file" in err), err
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full on this system")
+@pytest.mark.parametrize("option", ["--trace", "--can-log"])
+def test_an_output_that_cannot_be_written_mid_run_is_a_message_not_a_traceback(option):
+    rc, out, err = run_cli("run", LISTING, "--input", "1", "--duration", "1", option, "/dev/full")
+    assert rc == 2 and "/dev/full" in err and "cannot write it" in err and "internal error" not in err, err

@@ -17,7 +17,14 @@ from collections.abc import Sequence
 from typing import IO
 
 from valemu import __version__
-from valemu.argtypes import bus_option, non_negative_float, port_number, seconds, tick_seconds, whole_number
+from valemu.argtypes import (
+    bus_option,
+    non_negative_float,
+    port_number,
+    seconds,
+    tick_seconds,
+    whole_number,
+)
 from valemu.errors import ConfigError, ValemuError
 
 EXIT_OK, EXIT_RUNTIME, EXIT_LOAD, EXIT_INTERNAL = 0, 1, 2, 3
@@ -167,10 +174,29 @@ def cmd_list(args, out: IO[str], err: IO[str]) -> int:
     return EXIT_OK
 
 
+def _check_outputs(args, outputs: dict[str, str | None], inputs: dict[str, str | None]) -> None:
+    """Files a command writes: named, and none of them another output or one of its inputs."""
+    seen: dict[str, str] = {}
+    for what, path in inputs.items():
+        if path:
+            seen.setdefault(os.path.realpath(path), what)
+    for option, path in outputs.items():
+        if path is None:
+            continue
+        if not path.strip():
+            raise ConfigError(option, repr(path), "an empty file name")
+        real = os.path.realpath(path)
+        if real in seen:
+            raise ConfigError(option, path, f"is also {seen[real]}: it would be overwritten")
+        seen[real] = option
+
+
 def cmd_run(args, out: IO[str], err: IO[str], stdin: IO[str] | None) -> int:
     from valemu.sim import load_bench, load_scenario
     from valemu.sim.session import RunOptions, Session
 
+    _check_outputs(args, {"--trace": args.trace, "--can-log": args.can_log},
+                   {"the program": args.program, "--bench": args.bench, "--scenario": args.scenario})  # fmt: skip
     bench = load_bench(args.bench)
     module = _load(args.program, bench.controller.ranges)  # constant signals checked against the bench
     scenario = load_scenario(args.scenario) if args.scenario else None

@@ -11,6 +11,7 @@ layer that reads a bench section (sim, rig, the ADC) uses this one reader.
 from __future__ import annotations
 
 import math
+import os
 import re
 import sys
 from collections.abc import Sequence
@@ -19,6 +20,7 @@ from typing import Any
 from valemu.errors import ConfigError
 
 MAX_SECONDS = 1e9  # about 31 years: a time in seconds above it is a typo (and overflows nanoseconds)
+MAX_TOML_BYTES = 10 * 2**20  # 10 MiB: benches and scenarios are a few kilobytes
 MIN_PERIOD_S = 1e-4  # the shortest period of device work (ADC, rig, pose, ticks): 10 kHz
 # a key ending in _s is a time in seconds unless _s ends a rate: cart_speed_mm_s, drift_v_per_s
 _RATE_KEY = re.compile(r"_(mm|m|deg|rad|v|n|per)_s$")
@@ -33,9 +35,15 @@ _REQUIRED = object()
 
 def load_toml(path: str) -> dict:
     """A TOML file as a dict; every way of failing is a ConfigError naming the file."""
+    if os.path.exists(path) and not os.path.isfile(path) and not os.path.isdir(path):
+        raise ConfigError(path, "", "not a regular file")
     try:
+        if os.path.getsize(path) > MAX_TOML_BYTES:
+            raise ConfigError(path, "", f"larger than {MAX_TOML_BYTES} bytes: not a bench or scenario")
         with open(path, "rb") as f:
             return tomllib.load(f)
+    except RecursionError:
+        raise ConfigError(path, "", "not valid TOML: nested too deeply") from None
     except FileNotFoundError:
         raise ConfigError(path, "", "no such file") from None
     except IsADirectoryError:

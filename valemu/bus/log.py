@@ -14,6 +14,8 @@ from pathlib import Path
 import can
 from can.io import CanutilsLogWriter
 
+from valemu.errors import ConfigError
+
 
 class CanLog:
     """Append-only candump log; `sent` and `received` mark the direction (T / R)."""
@@ -39,8 +41,11 @@ class CanLog:
             is_rx=is_rx,
             check=False,
         )
-        self._writer.on_message_received(copy)
-        self._writer.file.flush()
+        try:
+            self._writer.on_message_received(copy)
+            self._writer.file.flush()
+        except OSError as e:  # a full disk, a device file that takes no text
+            raise ConfigError(str(self.path), "--can-log", f"cannot write it: {e.strerror or e}") from None
         self.frames_written += 1
 
     def sent(self, msg: can.Message) -> None:

@@ -23,6 +23,7 @@ from valemu.errors import ConfigError
 from valemu.tables import MIN_PERIOD_S, Table, load_toml
 
 MIN_TICK_S = 1e-3  # the controller's and the trajectory generator's ticks: 1 ms or more
+MAX_TOOL_MM = 10_000.0  # flange to tool point: 10 m is no robot's tool
 MIN_LIMIT = 1e-3  # a speed (mm/s, deg/s) or acceleration limit; a motion's ticks are capped too
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -114,9 +115,12 @@ def _arm(t: Table | None) -> ArmConfig | None:
             if limits_t.has(k):
                 limits[k] = limits_t.number(k, min=MIN_LIMIT)
         limits_t.finish()
+    tool = tuple(t.numbers("tool", 6, default=list(d.tool_xyzoat)))
+    if max(abs(v) for v in tool[:3]) > MAX_TOOL_MM:
+        raise t.error("tool", f"a tool's offset is at most {MAX_TOOL_MM:g} mm along each axis, got {list(tool[:3])}")
     cfg = ArmConfig(
         robot=t.string("robot", d.robot),
-        tool_xyzoat=tuple(t.numbers("tool", 6, default=list(d.tool_xyzoat))),
+        tool_xyzoat=tool,
         start_joints_deg=tuple(start) if start is not None else None,
         trajectory_tick_s=t.number("trajectory_tick_s", d.trajectory_tick_s, min=MIN_TICK_S, max=1.0),
         monitor_speed_percent=t.number("monitor_speed_percent", d.monitor_speed_percent, positive=True, max=100.0),
@@ -158,7 +162,7 @@ def _device_sections(top: Table, path: str) -> dict[str, Any]:
             options.finish()
         spec = bus.string("spec", BusConfig.spec)
         try:
-            check_spec(spec)
+            spec = "%s:%s" % check_spec(spec)  # the interface in lower case, as python-can names it
         except ConfigError as e:
             raise bus.error("spec", f"{spec}: {e.message}") from None
         sections["bus"] = BusConfig(spec=spec, dbc=dbc or None, options=tuple(opts))

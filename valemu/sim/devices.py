@@ -113,7 +113,13 @@ class ControllerPort:
         send(self.bus, msg, self.log)
 
     def publish_pose(self, t: int, position_m: np.ndarray, q: np.ndarray) -> None:
-        for frame in self._pose.frames(t / 1e9, position_m):
+        try:
+            frames = self._pose.frames(t / 1e9, position_m)
+        except FrameError as e:  # a tool point beyond the wire's range (a TOOL of 200 m): the arm stops
+            self.session.fault(t, f"*CAN error* on {self.shown_spec}: the tool position cannot be sent: {e}",
+                               code="CAN_ERROR")  # fmt: skip
+            return
+        for frame in frames:
             self._send(frame)
 
     def _sync(self, t: int) -> None:
@@ -253,12 +259,14 @@ def wire(session: Any) -> None:
         return
     bus_cfg: BusConfig = sections.get("bus", BusConfig())
     shown_spec = session.options.bus_spec or bus_cfg.spec  # as given: no per-run suffix in messages
+    if session.options.bus_spec is not None:
+        # an unknown or forbidden interface is said first; VIRTUAL:x is virtual:x
+        session.options.bus_spec = "%s:%s" % check_spec(session.options.bus_spec)
     if session.options.bus_spec is None and bus_cfg.spec.startswith("virtual:"):
         # one run, one private channel: buses of two runs in one process never meet
         bus_cfg = dataclasses.replace(bus_cfg, spec=f"{bus_cfg.spec}-{next(_channel_ids)}")
         session.options.bus_spec = bus_cfg.spec
     spec = session.options.bus_spec or bus_cfg.spec
-    check_spec(spec)  # an unknown or forbidden interface is said first
     if not spec.startswith("virtual:") and not session.options.realtime:
         raise ConfigError("--bus", spec, "a rig on another process or real hardware needs --realtime")
     port = ControllerPort(session, adc_params, rig_params, bus_cfg, shown_spec)

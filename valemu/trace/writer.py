@@ -19,6 +19,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from valemu.errors import ConfigError
+
 TRACE_VERSION = 1
 _FLUSH_AT = frozenset({"start", "error", "fault", "end"})
 
@@ -127,9 +129,12 @@ class JsonlTrace(Trace):
         self._file: IO[str] = open(path, "w", encoding="utf-8", newline="\n")
 
     def _write(self, record: dict) -> None:
-        self._file.write(_encode_json(record) + "\n")
-        if record["ev"] in _FLUSH_AT:
-            self._file.flush()
+        try:
+            self._file.write(_encode_json(record) + "\n")
+            if record["ev"] in _FLUSH_AT:
+                self._file.flush()
+        except OSError as e:  # a full disk, a device file that takes no text
+            raise ConfigError(self.path, "--trace", f"cannot write it: {e.strerror or e}") from None
         if self.keep:
             self.events.append(record)
 
@@ -138,15 +143,33 @@ class JsonlTrace(Trace):
             self._file.close()
 
 
+MAX_TRACE_BYTES = 2**31  # 2 GiB: a longer "trace" is some other file
+
+
 def read_trace(path: str) -> list[dict]:
-    """Read a JSON-lines trace; a bad line is a ValueError naming the line (callers name the file)."""
+    """Read a JSON-lines trace; a bad line is a ValueError naming the line (callers name the file).
+
+    Each line must be a JSON object with `t` (a number) and `ev` (a string).
+    """
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise ValueError("not a regular file")
+    if os.path.isfile(path) and os.path.getsize(path) > MAX_TRACE_BYTES:
+        raise ValueError(f"larger than {MAX_TRACE_BYTES} bytes: not a trace")
     out = []
     with open(path, encoding="utf-8") as f:
         for n, line in enumerate(f, 1):
             if not line.strip():
                 continue
             try:
-                out.append(json.loads(line))
+                event = json.loads(line)
             except json.JSONDecodeError as e:
                 raise ValueError(f"line {n}: not a JSON line: {e.msg}") from None
+            except RecursionError:
+                raise ValueError(f"line {n}: nested too deeply to be a trace event") from None
+            if not isinstance(event, dict):
+                raise ValueError(f"line {n}: not a trace event (a JSON object), but {type(event).__name__}")
+            t, ev = event.get("t"), event.get("ev")
+            if isinstance(t, bool) or not isinstance(t, (int, float)) or not isinstance(ev, str):
+                raise ValueError(f"line {n}: a trace event needs a number `t` and a string `ev`")
+            out.append(event)
     return out
