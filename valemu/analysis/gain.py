@@ -53,8 +53,10 @@ import itertools
 import json
 import math
 import os
+import pickle
 import re
 import shutil
+import signal
 import tempfile
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -63,7 +65,7 @@ from typing import Any
 
 import numpy as np
 
-from valemu.errors import ConfigError
+from valemu.errors import ConfigError, ValemuError
 from valemu.lang import load_file
 from valemu.sim import Bench, Scenario, load_bench, load_scenario
 from valemu.sim.session import RunOptions, Session
@@ -319,19 +321,32 @@ def classify(
     }
 
 
-def run_one(spec: RunSpec) -> dict[str, Any]:
-    """Run `spec` (no trace file, no samples) and classify its force response."""
+def _prepare(spec: RunSpec) -> tuple[Bench, Scenario, Session]:
+    """The bench, scenario and built (not yet run) session of `spec`: every error a ValemuError."""
     bench = load_bench_with(spec.bench, spec.bench_overrides)
-    module = load_file(spec.program)
+    module = load_file(spec.program, bench.controller.ranges)  # as `valemu run` loads it
     scenario = load_scenario(spec.scenario) if spec.scenario else Scenario()
     scenario.variables.update(spec.variables)
     opts = RunOptions(
         program_path=spec.program, duration_s=spec.duration_s, seed=spec.seed, samples=False, adc_events=False,
         keep_events=True,
     )
+    session = Session(module, bench, scenario, opts, io.StringIO(), io.StringIO(""))
+    return bench, scenario, session
+
+
+def check_spec(spec: RunSpec) -> None:
+    """Load and wire `spec` as `run_one` would, without running it: a bad bench, scenario or
+    program (or a scenario the bench cannot play) raises its ValemuError here."""
+    _, _, session = _prepare(spec)
+    session.close()
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Run `spec` (no trace file, no samples) and classify its force response."""
+    bench, scenario, session = _prepare(spec)
     duration = spec.duration_s or scenario.duration_s or bench.default_duration_s
     channel, target, t_step = _target(bench, scenario, duration)
-    session = Session(module, bench, scenario, opts, io.StringIO(), io.StringIO(""))
     result = session.run()
     contact = [e for e in result.events if e["ev"] == "contact" and e["t"] >= t_step and "force_n" in e]
     ts = [e["t"] for e in contact]
@@ -452,8 +467,88 @@ def sweep(
     specs = grid_specs(program, bench, scenario, grid, duration_s, seed, rate)
     if jobs <= 1 or len(specs) <= 1:
         return [run_one(s) for s in specs]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(specs))) as pool:
-        return list(pool.map(run_one, specs))
+    # every error the user can fix shows here, in this process, before any worker starts:
+    # each distinct bench (the settings that are bench keys) is loaded and wired with the
+    # scenario and the program once; VAL variables do not change what the session builds
+    checked = set()
+    for s in specs:
+        if s.bench_overrides not in checked:
+            checked.add(s.bench_overrides)
+            check_spec(s)
+    return _run_in_pool(specs, min(jobs, len(specs)))
+
+
+class RunError(ValemuError):
+    """A ValemuError raised in a sweep's worker process, carried back as its message and exit code."""
+
+    def __init__(self, message: str, exit_code: int = 2):
+        super().__init__(message)
+        self.message = message
+        self.exit_code = exit_code
+
+    def __reduce__(self):
+        return (RunError, (self.message, self.exit_code))
+
+
+def _portable(e: ValemuError) -> ValemuError:
+    """`e` if it survives pickling unchanged (a LoadError keeps its own format), else a RunError."""
+    try:
+        back = pickle.loads(pickle.dumps(e))
+        if type(back) is type(e) and str(back) == str(e) and getattr(back, "exit_code", 2) == getattr(e, "exit_code", 2):
+            return e
+    except Exception:  # noqa: BLE001 - ConfigError(file, key, message) does not unpickle
+        pass
+    return RunError(str(e), getattr(e, "exit_code", 2))
+
+
+def _worker_init() -> None:
+    """A worker stops quietly: the parent handles Ctrl-C, and SIGTERM (the pool's terminate) just ends it.
+
+    A forked worker inherits the command line's SIGTERM handler, which raises KeyboardInterrupt
+    and would print a traceback from every worker the pool stops."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _run_in_worker(spec: RunSpec) -> tuple[bool, Any]:
+    """(True, row) or (False, the ValemuError): an error is a result, so the pool is not broken."""
+    try:
+        return True, run_one(spec)
+    except ValemuError as e:
+        return False, _portable(e)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel the runs not started and end the running ones now (not at the end of their run)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python 3.14
+    if terminate is not None:
+        terminate()
+        return
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        try:
+            p.terminate()
+        except Exception:  # noqa: BLE001 - already gone
+            pass
+
+
+def _run_in_pool(specs: Sequence[RunSpec], workers: int) -> list[dict[str, Any]]:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+    try:
+        futures = [pool.submit(_run_in_worker, s) for s in specs]
+        rows = []
+        for f in futures:
+            ok, value = f.result()
+            if not ok:
+                _stop_workers(pool)
+                raise value
+            rows.append(value)
+    except BaseException:  # an error of a run, Ctrl-C, SIGTERM: stop the others now
+        _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+    return rows
 
 
 COLUMNS = ("outcome", "final_force_n", "peak_force_n", "oscillations", "target_force_n", "loop_gain", "beta_limit", "t_end_s")
@@ -494,7 +589,9 @@ def write_csv(path: str, rows: Sequence[dict], keys: Sequence[str]) -> None:
 __all__ = [
     "DEFAULT_RATE",
     "GainLimit",
+    "RunError",
     "RunSpec",
+    "check_spec",
     "classify",
     "format_table",
     "grid_specs",

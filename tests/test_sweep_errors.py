@@ -1,0 +1,54 @@
+"""`valemu sweep` with bad input: a clear message and exit 2 from the parent, never a worker's traceback."""
+
+from __future__ import annotations
+
+import pytest
+from helpers import BARE, LISTING, PROGRAMS, run_cli
+
+SCENARIO = PROGRAMS / "force_override.scenario.toml"
+
+
+def _sweep(*extra):
+    return run_cli("sweep", LISTING, "--set", "rate=25,30", "--duration", "1", "--jobs", "2", *extra)
+
+
+def _clean(capfd, err):
+    worker_err = capfd.readouterr().err  # what forked workers wrote to the real stderr
+    for text in (err, worker_err):
+        assert "Traceback" not in text and "internal error" not in text and "KeyboardInterrupt" not in text, text
+
+
+def test_a_missing_scenario_is_named_before_any_worker_starts(capfd):
+    rc, out, err = _sweep("--scenario", "/nonexistent.toml")
+    assert rc == 2 and err == "valemu: /nonexistent.toml: no such file\n"
+    _clean(capfd, err)
+
+
+def test_a_scenario_that_is_not_utf8(tmp_path, capfd):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"\xff\xfe[scenario]\n")
+    rc, out, err = _sweep("--scenario", bad)
+    assert rc == 2 and f"{bad}: not UTF-8 text" in err
+    _clean(capfd, err)
+
+
+def test_operator_actions_on_a_bench_without_a_rig(capfd):
+    rc, out, err = _sweep("--bench", BARE, "--scenario", SCENARIO)
+    assert rc == 2
+    assert "at: toggle or handle actions, but the bench" in err and "has no rig" in err
+    _clean(capfd, err)
+
+
+def test_an_error_raised_in_a_worker_comes_back_as_its_message(capfd):
+    from valemu.analysis.gain import _run_in_pool, grid_specs
+    from valemu.errors import ValemuError
+
+    # past the parent's checks: the workers load the scenario and fail
+    specs = grid_specs(str(LISTING), str(BARE), "/nonexistent.toml", [("rate", [25, 30, 35])], 1.0)
+    with pytest.raises(ValemuError) as e:
+        _run_in_pool(specs, 2)
+    assert str(e.value) == "/nonexistent.toml: no such file" and e.value.exit_code == 2
+    specs = grid_specs(str(LISTING), str(BARE), str(SCENARIO), [("rate", [25, 30])], 1.0)
+    with pytest.raises(ValemuError, match="has no rig"):
+        _run_in_pool(specs, 2)
+    _clean(capfd, "")
