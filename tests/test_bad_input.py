@@ -224,3 +224,22 @@ def test_a_toml_file_nested_too_deeply_or_not_a_regular_file_is_named(tmp_path):
 def test_an_output_that_cannot_be_written_mid_run_is_a_message_not_a_traceback(option):
     rc, out, err = run_cli("run", LISTING, "--input", "1", "--duration", "1", option, "/dev/full")
     assert rc == 2 and "/dev/full" in err and "cannot write it" in err and "internal error" not in err, err
+
+
+@pytest.mark.parametrize("line, key, words", [
+    ("handle_force_n = nan", "at[0].handle_force_n", "finite"),
+    ("handle_force_n = inf", "at[0].handle_force_n", "finite"),
+    ("toggle = [1, 1, 1]", "at[0].toggle", "3 values for a 1-axis rig"),
+])  # fmt: skip
+def test_a_bad_operator_action_is_named_at_load(tmp_path, line, key, words):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f"[scenario]\nanswers = ['1', '2']\n[[at]]\nt_s = 0.5\n{line}\n")
+    rc, out, err = run_cli("run", LISTING, "--scenario", scenario, "--duration", "1")
+    assert rc == 2 and key in err and words in err and out == "", err
+
+
+def test_an_answer_that_is_a_boolean_is_refused(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("[scenario]\nanswers = [true]\n")
+    rc, out, err = run_cli("run", LISTING, "--scenario", scenario, "--duration", "1")
+    assert rc == 2 and "scenario.answers" in err

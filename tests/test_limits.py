@@ -57,3 +57,10 @@ def test_a_motion_too_slow_to_plan_is_refused_with_the_reason(tmp_path):
 def test_arm_move_refuses_a_tiny_tick():
     rc, out, err = run_cli("arm", "move", "--q", "0,45,-180,0,-45,0", "--deg", "--do", "DEPARTS 1", "--tick", "1e-9")
     assert rc == 2 and "--tick" in err
+
+
+def test_a_huge_direction_is_normalised_not_lost_to_overflow():
+    from valemu.tables import Table
+
+    t = Table({"normal": [1e308, 1e308, 0]}, "bench.toml")
+    assert t.vector("normal", unit=True) == pytest.approx((2**-0.5, 2**-0.5, 0.0))

@@ -200,7 +200,7 @@ class Table:
         if any(not math.isfinite(v) for v in vec):
             raise self.error(name, f"expected finite numbers, got {value!r}")
         if unit:
-            norm = math.sqrt(sum(v * v for v in vec))
+            norm = math.hypot(*vec)  # no overflow for 1e308
             if norm < 1e-12:
                 raise self.error(name, "must not be the zero vector")
             vec = tuple(v / norm for v in vec)

@@ -10,6 +10,8 @@ format.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 from valemu.tables import Table, load_toml
@@ -51,6 +53,8 @@ def _per_axis(t: Table, name: str, kind: type) -> tuple | None:
     for x in items:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
             raise t.error(name, f"must be a number or a list of numbers, not {v!r}")
+        if not math.isfinite(x):
+            raise t.error(name, f"must be finite numbers, not {v!r}")
         if kind is int and x not in (-1, 0, 1):
             raise t.error(name, f"a toggle position is -1, 0 or 1, not {x!r}")
     return tuple(kind(x) for x in items)
@@ -75,8 +79,10 @@ def load_scenario(path: str) -> Scenario:
         sc.duration_s = meta.number("duration_s", None, positive=True)
         answers = meta.raw("answers", None)
         if answers is not None:
-            if not isinstance(answers, list) or not all(isinstance(a, (str, int, float)) for a in answers):
-                raise meta.error("answers", "must be a list of strings")
+            if not isinstance(answers, list) or not all(
+                isinstance(a, (str, int, float)) and not isinstance(a, bool) for a in answers
+            ):
+                raise meta.error("answers", "must be a list of strings (or numbers), what the operator types")
             sc.answers = [str(a) for a in answers]
         meta.finish()
     variables = top.table("variables")

@@ -131,6 +131,12 @@ class Session:
             for n in (a.force_signals + a.release) + ((a.force_bits[0], a.force_bits[0] + a.force_bits[1] - 1) if a.force_bits else ()):
                 if signals.ranges.kind(abs(n)) != "input":
                     raise ConfigError(self.scenario.path or "<scenario>", f"at[{i}]", f"signal {abs(n)} is not an input of the bench")
+            rig_params = bench.sections.get("rig")
+            dof = rig_params.dof if rig_params is not None else 3
+            for what, values in (("toggle", a.toggle), ("handle_force_n", a.handle_force_n)):
+                if values is not None and len(values) not in (1, dof):
+                    raise ConfigError(self.scenario.path or "<scenario>", f"at[{i}].{what}",
+                                      f"{len(values)} values for a {dof}-axis rig (give 1 or {dof})")  # fmt: skip
             if a.rig is not None and "rig" not in self.devices:
                 where = "its rig is another process or hardware (--bus)" if self.operator is not None else "it has no rig"
                 raise ConfigError(self.scenario.path or "<scenario>", f"at[{i}].rig",
