@@ -64,3 +64,15 @@ def test_a_huge_direction_is_normalised_not_lost_to_overflow():
 
     t = Table({"normal": [1e308, 1e308, 0]}, "bench.toml")
     assert t.vector("normal", unit=True) == pytest.approx((2**-0.5, 2**-0.5, 0.0))
+
+
+def test_a_select_line_given_twice_or_shared_with_enable_is_a_bench_error(tmp_path):
+    for value in ("[5, 5]", "[1, 6]"):
+        bench = _bench_setting(tmp_path, "[adc]", f"select_outputs = {value}")
+        rc, out, err = run_cli("run", LISTING, "--bench", bench, "--input", "1", "--duration", "1")
+        assert rc == 2 and "adc.select_outputs" in err and "its own output" in err, err
+
+
+def test_an_absurd_hydraulic_demand_names_demand():
+    rc, out, err = run_cli("hydraulic", "--demand", "1e308")
+    assert rc == 2 and "--demand" in err and "--duration" not in err, err

@@ -47,6 +47,9 @@ class StepResponse:
         return self.tau_fit_s / self.tau_predicted_s
 
 
+MAX_DEMAND_V = 1000.0  # a servo-valve amplifier's demand, with room to spare
+
+
 def measure_time_constant(
     params: HydraulicParams, demand_v: float = 2.0, duration_s: float | None = None, dt_s: float | None = None
 ) -> StepResponse:
@@ -54,8 +57,9 @@ def measure_time_constant(
 
     `duration_s` defaults to the time to contact plus 8 predicted time
     constants, `dt_s` to 1/2000 of the predicted time constant."""
-    if not demand_v > 0 or not math.isfinite(demand_v):
-        raise ConfigError("--demand", "", f"must be a positive number of volts (the ram advances onto the plate), got {demand_v}")
+    if not 0 < demand_v <= MAX_DEMAND_V:
+        raise ConfigError("--demand", "", f"must be a positive number of volts up to {MAX_DEMAND_V:g} "
+                          f"(the ram advances onto the plate), got {demand_v}")  # fmt: skip
     tau = params.time_constant_s
     speed = params.ram_speed_gain_m_per_s_per_v * demand_v
     t_contact = params.initial_gap_m / speed

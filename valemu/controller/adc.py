@@ -51,6 +51,8 @@ class AdcParams:
         select = t.raw("select_outputs", [5, 6])
         if not isinstance(select, list) or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in select):
             raise t.error("select_outputs", f"expected a list of output numbers, got {select!r}")
+        if len(set(select)) != len(select) or (enable_output and enable_output in select):
+            raise t.error("select_outputs", f"each select line must be its own output, and not enable_output: {select!r}")
         if (1 << len(select)) < channels:
             raise t.error("select_outputs", f"{len(select)} select lines cannot address {channels} channels")
         timeout = t.number("frame_timeout_s", 0.5, non_negative=True)
