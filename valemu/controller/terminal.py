@@ -9,6 +9,9 @@ Answers given in advance arrive the moment the prompt asks for them. The
 controller echoes each answer; when a person types it on a real terminal,
 that terminal has shown it already, so the echo is charged but not printed
 twice.
+Answers are text: bytes of an input line that are not UTF-8 read as `?` (so
+such an answer is `*Invalid format*`), never as an encoding error; see
+`read_line`.
 """
 
 from __future__ import annotations
@@ -31,6 +34,42 @@ class TerminalConfig:
     @property
     def char_time_ns(self) -> int:
         return int(round(self.bits_per_char / self.baud * 1e9))
+
+
+def tolerate_bad_bytes(stream: IO[str] | None) -> None:
+    """Make a strict text stream (sys.stdin) decode bytes that are not UTF-8 instead of failing.
+
+    It must be called before the first read: a strict stream that meets a bad
+    byte fails for the whole chunk it read, and loses the good lines in it too.
+    The bad bytes then arrive as lone surrogates, which `read_line` replaces.
+    """
+    if stream is None or getattr(stream, "errors", None) != "strict":
+        return
+    reconfigure = getattr(stream, "reconfigure", None)
+    if reconfigure is None:
+        return
+    try:
+        reconfigure(errors="surrogateescape")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - a stream that refuses
+        pass
+
+
+def clean_text(line: str) -> str:
+    """`line` with every lone surrogate (a byte that was not UTF-8) replaced by `?`."""
+    try:
+        line.encode("utf-8")
+    except UnicodeEncodeError:
+        return "".join("?" if "\ud800" <= ch <= "\udfff" else ch for ch in line)
+    return line
+
+
+def read_line(stream: IO[str]) -> str:
+    """The next line of `stream` ('' at its end), always valid text (see `clean_text`)."""
+    try:
+        line = stream.readline()
+    except UnicodeDecodeError:  # a strict stream `tolerate_bad_bytes` could not change
+        return "?\n"
+    return clean_text(line)
 
 
 def parse_answer(line: str, count: int) -> list[float] | None:
@@ -56,6 +95,8 @@ class Terminal:
         self.out = out
         self._answers: Iterator[str] | None = iter(answers) if answers is not None else None
         self.stdin = stdin
+        if self._answers is None:
+            tolerate_bad_bytes(stdin)  # before anyone reads it (the monitor reads commands from it)
         self.config = config
         self.char_ns = config.char_time_ns
 
@@ -80,7 +121,7 @@ class Terminal:
             return next(self._answers, None)
         if self.stdin is None:
             return None
-        line = self.stdin.readline()
+        line = read_line(self.stdin)
         if not line:
             return None
         return line.rstrip("\r\n")

@@ -7,7 +7,7 @@ runtime only ever sees modules that passed both.
 
 from valemu.lang.check import SignalRanges, check_module
 from valemu.lang.errors import Diagnostic, LoadError
-from valemu.lang.parser import load_file, load_source, parse_source
+from valemu.lang.parser import load_file, load_source, parse_source, read_program_file
 
 __all__ = [
     "Diagnostic",
@@ -17,4 +17,5 @@ __all__ = [
     "load_file",
     "load_source",
     "parse_source",
+    "read_program_file",
 ]

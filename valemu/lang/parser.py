@@ -11,7 +11,9 @@ the file without a ``.END``. Blank and comment-only lines are not steps; a
 line with only a label is an `ast.Nop` step. Files are read as UTF-8 (a BOM is
 dropped); bytes that are not UTF-8 are a load error naming the file, line and
 column; there is no latin-1 fallback, because guessing an encoding would
-silently change string items. Every problem is a `Diagnostic`; all of a load's
+silently change string items. Only a regular file of at most 10 MB is read
+(`read_program_file`): a device or pipe is refused before it is opened.
+Every problem is a `Diagnostic`; all of a load's
 diagnostics are raised together as one `LoadError`.
 """
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +30,7 @@ from lark.exceptions import UnexpectedToken, VisitError
 
 from valemu.lang import ast
 from valemu.lang.ast import Module
-from valemu.lang.check import SignalRanges, check_module
+from valemu.lang.check import MAX_LABEL, SignalRanges, check_module
 from valemu.lang.errors import Diagnostic, LoadError
 
 _GRAMMAR = Path(__file__).with_name("grammar.lark")
@@ -93,6 +96,36 @@ class _Header:
     name: str
     params: list[str]
     col: int
+    duplicates: list[tuple[str, int]]  # (parameter, column) of each repeated parameter
+
+
+class _LineError(Exception):
+    """A problem the tree transformer finds in one line (a number too long, a bad format)."""
+
+    def __init__(self, col: int, message: str):
+        super().__init__(message)
+        self.col = col
+        self.message = message
+
+
+# TYPE formats: the largest count of /Xn and /Cn, width of /Fn.m and /In and decimals of
+# /Fn.m (docs/dialect.md D37). VAL2.md gives no limit; this one keeps a TYPE bounded.
+MAX_FORMAT = 255
+# The largest program file read (docs/dialect.md D1a).
+MAX_FILE_BYTES = 10 * 1024 * 1024
+
+
+def _shown(digits: str) -> str:
+    """A digit string for a message, shortened when it is very long."""
+    return digits if len(digits) <= 20 else digits[:12] + "..." + digits[-4:]
+
+
+def _label_number(tok: Token) -> int:
+    """The label an INT token names; a number that cannot be a label is a load error."""
+    digits = tok.value
+    if len(digits.lstrip("0")) > 9:  # no int() of a huge digit string (Python limits those)
+        raise _LineError(tok.column or 1, f"label {_shown(digits)} out of range 0-{MAX_LABEL}")
+    return int(digits)
 
 
 @dataclass
@@ -140,8 +173,16 @@ class _ToAst(Transformer):
     # -------------------------------------------------------------- lines
 
     def header_line(self, meta, ch) -> _Header:
-        names = [t.value.lower() for t in ch[2:] if t is not None]
-        return _Header(ch[1].value.lower(), names, ch[1].column)
+        tokens = [t for t in ch[2:] if t is not None]
+        names: list[str] = []
+        duplicates: list[tuple[str, int]] = []
+        for t in tokens:
+            name = t.value.lower()
+            if name in names:
+                duplicates.append((name, t.column or 1))
+            else:
+                names.append(name)
+        return _Header(ch[1].value.lower(), names, ch[1].column, duplicates)
 
     def end_line(self, meta, ch) -> _DotEnd:
         return _DotEnd()
@@ -156,7 +197,7 @@ class _ToAst(Transformer):
         return _Code(None if label is None else label[0], stmt)
 
     def label(self, meta, ch) -> tuple[int, int]:
-        return int(ch[0].value), ch[0].column
+        return _label_number(ch[0]), ch[0].column
 
     # -------------------------------------------------------------- instructions
 
@@ -164,10 +205,10 @@ class _ToAst(Transformer):
         return ast.Assign(*self._at(meta), ch[0], ch[1])
 
     def goto(self, meta, ch):
-        return ast.Goto(*self._at(meta), int(ch[0].value))
+        return ast.Goto(*self._at(meta), _label_number(ch[0]))
 
     def if_goto(self, meta, ch):
-        return ast.IfGoto(*self._at(meta), ch[0], int(ch[1].value))
+        return ast.IfGoto(*self._at(meta), ch[0], _label_number(ch[1]))
 
     def if_then(self, meta, ch):
         return ast.IfThen(*self._at(meta), ch[0])
@@ -282,6 +323,13 @@ class _ToAst(Transformer):
         kind = text[0].upper()
         width, _, decimals = text[1:].partition(".")
         count_default = 1 if kind in "XC" else 0
+        for digits, what in ((width, "count" if kind in "XC" else "width"), (decimals, "decimals")):
+            # compare the digits, not int(digits): a huge digit string is no int for Python
+            if digits and (len(digits.lstrip("0")) > 3 or int(digits) > MAX_FORMAT):
+                raise _LineError(
+                    ch[0].column or 1,
+                    f"/{kind} {what} {_shown(digits)} out of range 0-{MAX_FORMAT}",
+                )
         return ast.Format(
             *self._tok(ch[0]),
             kind,
@@ -396,8 +444,16 @@ class _ErrorNamer:
             return "expected = in assignment", col
         if "DEC" in accepts and "PLUS" not in accepts:
             return "missing expression", col
-        if accepts == {"NAME"}:
-            return "missing program name", col
+        if "NAME" in accepts and accepts <= {"NAME", "STRING"}:
+            # a name is wanted: which one the instruction's keyword says
+            keyword = getattr(stack[0], "type", None) if stack else None
+            if keyword == "FOR":
+                return "a real variable expected after FOR", col
+            if keyword == "PROMPT":
+                what = "a string or a real variable" if "STRING" in accepts else "a real variable"
+                return f"{what} expected in PROMPT", col
+            if accepts == {"NAME"}:
+                return "missing program name", col
         what = "end of line" if at_end else repr(tok.value)
         return f"unexpected {what}", col
 
@@ -450,9 +506,16 @@ def _parse_lines(
             message, col = namer.describe(e, raw)
             diagnostics.append(Diagnostic(filename, number, col, message, raw))
             item = None
-        except (RecursionError, VisitError) as e:
-            if isinstance(e, VisitError) and not isinstance(e.orig_exc, RecursionError):
+        except VisitError as e:
+            if isinstance(e.orig_exc, _LineError):
+                diagnostics.append(Diagnostic(filename, number, e.orig_exc.col, e.orig_exc.message, raw))
+                item = None
+            elif isinstance(e.orig_exc, RecursionError):
+                diagnostics.append(Diagnostic(filename, number, 1, "expression nested too deeply", raw))
+                item = None
+            else:
                 raise
+        except RecursionError:
             diagnostics.append(Diagnostic(filename, number, 1, "expression nested too deeply", raw))
             item = None
         parsed.append((number, raw, item))
@@ -485,6 +548,8 @@ def parse_source(text: str, filename: str = "<string>") -> tuple[Module, list[Di
                 )
             else:
                 programs[item.name] = current
+            for param, col in item.duplicates:
+                error(number, col, f"duplicate parameter {param.upper()} of program {item.name.upper()}", raw)
             after_end = False
         elif isinstance(item, _DotEnd):
             if current is None:
@@ -521,21 +586,40 @@ def _indent(raw: str) -> int:
     return len(raw) - len(raw.lstrip()) + 1
 
 
-def load_file(path: str | os.PathLike[str], signal_ranges: SignalRanges | None = None) -> Module:
-    """Read a VAL II source file (UTF-8) and load it; every failure is a `LoadError`."""
+def read_program_file(path: str | os.PathLike[str]) -> str:
+    """The text of a VAL II source file (UTF-8, a BOM dropped); every failure is a `LoadError`.
+
+    Only a regular file of at most `MAX_FILE_BYTES` is read: a device, FIFO or
+    socket (``/dev/zero``, a pipe) could block or never end, so it is refused
+    before it is opened, and at most one byte more than the limit is ever read.
+    """
     name = os.fspath(path)
+
+    def fail(message: str) -> LoadError:
+        return LoadError([Diagnostic(name, 0, 0, message)])
+
     try:
-        data = Path(name).read_bytes()
+        st = os.stat(name)
+        if stat.S_ISDIR(st.st_mode):
+            raise fail("is a directory, not a program file")
+        if not stat.S_ISREG(st.st_mode):
+            raise fail("not a regular file (a device, pipe or socket), not a program file")
+        if st.st_size > MAX_FILE_BYTES:
+            raise fail(f"file too large ({st.st_size} bytes; a program file is at most 10 MB)")
+        with open(name, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
-        raise LoadError([Diagnostic(name, 0, 0, "no such file")]) from None
+        raise fail("no such file") from None
     except IsADirectoryError:
-        raise LoadError([Diagnostic(name, 0, 0, "is a directory, not a program file")]) from None
+        raise fail("is a directory, not a program file") from None
     except PermissionError:
-        raise LoadError([Diagnostic(name, 0, 0, "permission denied")]) from None
-    except OSError as e:
-        raise LoadError([Diagnostic(name, 0, 0, f"cannot read: {e.strerror or e}")]) from None
+        raise fail("permission denied") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL in the name
+        raise fail(f"cannot read: {getattr(e, 'strerror', None) or e}") from None
+    if len(data) > MAX_FILE_BYTES:  # it grew, or is a special file that says it is empty
+        raise fail("file too large (a program file is at most 10 MB)")
     try:
-        text = data.decode("utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         line = data.count(b"\n", 0, e.start) + 1
         start = data.rfind(b"\n", 0, e.start) + 1
@@ -545,4 +629,9 @@ def load_file(path: str | os.PathLike[str], signal_ranges: SignalRanges | None =
         bad = data[e.start]
         diag = Diagnostic(name, line, col, f"not UTF-8 text (byte 0x{bad:02x})", raw)
         raise LoadError([diag]) from None
-    return load_source(text, name, signal_ranges)
+
+
+def load_file(path: str | os.PathLike[str], signal_ranges: SignalRanges | None = None) -> Module:
+    """Read a VAL II source file (`read_program_file`) and load it; every failure is a `LoadError`."""
+    name = os.fspath(path)
+    return load_source(read_program_file(name), name, signal_ranges)

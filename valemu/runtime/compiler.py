@@ -29,6 +29,16 @@ _REL = {"==": "==", "<>": "!=", "<": "<", ">": ">", "<=": "<=", ">=": ">="}
 _LOGIC = {"and": "&", "or": "|", "xor": "^"}
 _BITWISE = {"band": "&", "bor": "|", "bxor": "^"}
 _CONSTANTS = {"true": -1.0, "on": -1.0, "false": 0.0, "off": 0.0}
+# (motion, argument index) -> what the argument is, for the ones that are numbers
+_DISTANCES = {
+    ("appro", 1): "the approach distance",
+    ("appros", 1): "the approach distance",
+    ("depart", 0): "the departure distance",
+    ("departs", 0): "the departure distance",
+    ("draw", 0): "a DRAW distance",
+    ("draw", 1): "a DRAW distance",
+    ("draw", 2): "a DRAW distance",
+}
 
 
 @dataclass
@@ -279,6 +289,8 @@ class _Gen:
             return [f"M.signal({self.int_expr(x)})" for x in s.signals] + [f"return {nxt}"]
         if isinstance(s, ast.BitsSet):
             first, n, v = (self.int_expr(x) for x in (s.first, s.count, s.value))
+            if not isinstance(s.count, ast.Num):  # a literal count is checked at load time
+                n = f"_bit_count({n})"  # before the machine computes 1 << n
             return [f"M.set_bits({first}, {n}, {v})", f"return {nxt}"]
         if isinstance(s, ast.TimerSet):
             return [f"M.set_timer({self.int_expr(s.timer)}, {self.expr(s.value)})", f"return {nxt}"]
@@ -288,32 +300,39 @@ class _Gen:
             fn = "M.here_joints()" if isinstance(s.target, ast.PPoint) else "M.here()"
             return [f"V[{self.key(s.target)}] = {fn}", f"return {nxt}"]
         if isinstance(s, ast.ToolStmt):
-            e = self.expr(s.expr) if s.expr is not None else "None"
+            e = f"_tool({self.expr(s.expr)})" if s.expr is not None else "None"
             return [f"M.set_tool({e})", f"return {nxt}"]
         if isinstance(s, ast.TypeStmt):
             return [f"M.type_text({self.type_text(s.items)})", f"return {nxt}"]
         if isinstance(s, ast.Prompt):
             return self.prompt(s, nxt)
         if isinstance(s, ast.Motion):
-            args = ", ".join(self.expr(a) for a in s.args)
+            args = ", ".join(self.motion_arg(s.kind, n, a) for n, a in enumerate(s.args))
             return [
                 f"if M.motion_wait(): return T.block({me})",
                 f"M.motion({s.kind!r}, ({args}{',' if s.args else ''}), {me})",
                 f"return {nxt}",
             ]
         if isinstance(s, ast.Speed):
-            return [f"M.speed({self.expr(s.expr)}, {bool(s.always)})", f"return {nxt}"]
+            return [f"M.speed(_r({self.expr(s.expr)}), {bool(s.always)})", f"return {nxt}"]
         if isinstance(s, ast.Break):
             return [f"if M.break_wait(): return T.block({me})", f"return {nxt}"]
         if isinstance(s, ast.Delay):
             return [
-                f"_d = M.delay({self.expr(s.expr)})",
+                f"_d = M.delay(_delay({self.expr(s.expr)}))",
                 f"if _d == 0: return {nxt}",
                 f"return T.block({me} if _d == 1 else {nxt})",
             ]
         if isinstance(s, ast.Config):
             return [f"M.configure({s.kind!r})", f"return {nxt}"]
         raise TypeError(f"cannot compile statement {s!r}")
+
+    def motion_arg(self, kind: str, n: int, a: ast.Node) -> str:
+        """A motion argument; a distance (a number) must be finite."""
+        what = _DISTANCES.get((kind, n))
+        if what is None:
+            return self.expr(a)
+        return f"_finite({self.expr(a)}, {what!r})"
 
     def jump(self, prog: ast.Program, label: int, base: int) -> str:
         target = prog.labels.get(label)
@@ -330,12 +349,14 @@ class _Gen:
             return [f"_bad({'too many arguments for ' + s.program.upper()!r})"]
         lines = []
         back = []
-        for p, a in zip(params, s.args):
-            lines.append(f"_a_{p.replace('.', '_')} = {self.expr(a)}")
+        # The arguments are evaluated into temporaries named by position, not by parameter
+        # (a name mangled into a Python identifier would let `a.b` and `a_b` collide).
+        for n, (p, a) in enumerate(zip(params, s.args)):
+            lines.append(f"_a{n} = {self.expr(a)}")
             if isinstance(a, (ast.Var, ast.Index)) and not isinstance(a, ast.PPoint):
                 back.append(f"({self.key(a)}, {p!r})")
-        for p, _a in zip(params, s.args):
-            lines.append(f"V[{p!r}] = _a_{p.replace('.', '_')}")
+        for n, p in enumerate(params[: len(s.args)]):
+            lines.append(f"V[{p!r}] = _a{n}")
         lines.append(f"return T.call({start}, {nxt}, ({', '.join(back)}{',' if back else ''}))")
         return lines
 
@@ -440,6 +461,11 @@ def link(module: ast.Module, variables: dict, machine: object, task: object) -> 
         "_fi": values.format_int,
         "_compound": values.compound,
         "_location": _location,
+        "_r": values.real,
+        "_finite": values.finite,
+        "_delay": values.delay_seconds,
+        "_tool": values.tool_transform,
+        "_bit_count": values.bit_count,
         "_bad": _bad,
         "_VE": ValError,
         "_UL": UNDEFINED_LABEL,

@@ -21,8 +21,33 @@ TRUE = -1.0
 FALSE = 0.0
 
 
-@dataclass(frozen=True)
-class Transform:
+class _NotANumber:
+    """A location used as a number is *Invalid argument* (docs/dialect.md D23), at the source.
+
+    The compiled steps do arithmetic and comparisons with Python operators on
+    whatever a variable holds; every number operator, comparison and
+    conversion of a location raises the VAL error here, so `x + 1`, `1 > x`,
+    `IF x THEN`, `CASE x OF`, `SIN(x)` or `DELAY x` with a location `x` say
+    what is wrong in VAL terms. Locations hash by identity.
+    """
+
+    __slots__ = ()
+
+    def _not_a_number(self, *_args: object) -> object:
+        raise ValError(INVALID_ARGUMENT, "a location where a number is needed")
+
+    __eq__ = __ne__ = __lt__ = __le__ = __gt__ = __ge__ = _not_a_number  # type: ignore[assignment]
+    __add__ = __radd__ = __sub__ = __rsub__ = _not_a_number
+    __mul__ = __rmul__ = __truediv__ = __rtruediv__ = _not_a_number
+    __floordiv__ = __rfloordiv__ = __mod__ = __rmod__ = __pow__ = __rpow__ = _not_a_number
+    __and__ = __rand__ = __or__ = __ror__ = __xor__ = __rxor__ = __invert__ = _not_a_number
+    __neg__ = __pos__ = __abs__ = __float__ = __int__ = __index__ = _not_a_number
+    __trunc__ = __floor__ = __ceil__ = __round__ = _not_a_number
+    __hash__ = object.__hash__
+
+
+@dataclass(frozen=True, eq=False)
+class Transform(_NotANumber):
     """A location as a transformation; `matrix` is 4x4 with translation in mm."""
 
     matrix: np.ndarray
@@ -35,8 +60,8 @@ class Transform:
         return f"Transform({x:.3f}, {y:.3f}, {z:.3f}, {o:.3f}, {a:.3f}, {t:.3f})"
 
 
-@dataclass(frozen=True)
-class PrecisionPoint:
+@dataclass(frozen=True, eq=False)
+class PrecisionPoint(_NotANumber):
     """A location as joint angles, degrees."""
 
     joints_deg: tuple[float, ...]
@@ -109,10 +134,46 @@ def i32(v: object) -> int:
     return n - (1 << 32) if n & 0x80000000 else n
 
 
+def bit_count(n: int) -> int:
+    """The count of BITS first, n = value: 1 to 32 signals (as the signal bank says)."""
+    if not 1 <= n <= 32:
+        raise ValError(INVALID_ARGUMENT, f"BITS of {n} signals")
+    return n
+
+
 def fmod(a: float, b: float) -> float:
     if b == 0:
         raise ZeroDivisionError
+    if math.isinf(a):
+        raise ValError(INVALID_ARGUMENT, f"{a:g} MOD {b:g}")
     return math.fmod(a, b)
+
+
+def finite(v: object, what: str) -> object:
+    """`v`, checked: a number here must be finite (a location passes, for its user to check)."""
+    if v.__class__ is float and not math.isfinite(v):  # type: ignore[arg-type]
+        raise ValError(INVALID_ARGUMENT, f"{what} is {v:g}, not a finite number")
+    return v
+
+
+MAX_DELAY_S = 1e9  # about 31 years: far beyond any run, and a whole number of ns in an int64
+
+
+def delay_seconds(v: object) -> float:
+    """The seconds of DELAY: a number, not NaN, at most MAX_DELAY_S (negative: the machine says)."""
+    x = real(v)
+    if math.isnan(x):
+        raise ValError(INVALID_ARGUMENT, "DELAY of nan s")
+    if x > MAX_DELAY_S:
+        raise ValError(INVALID_ARGUMENT, f"DELAY of {x:g} s is too long (at most {MAX_DELAY_S:g} s)")
+    return x
+
+
+def tool_transform(v: object) -> object:
+    """The value of TOOL: a transformation with finite numbers (the motion unit checks the kind)."""
+    if isinstance(v, Transform):
+        _checked(v.matrix, "TOOL")
+    return v
 
 
 def format_default(v: object) -> str:
@@ -141,12 +202,34 @@ def _sqrt(x: float) -> float:
     return math.sqrt(x)
 
 
+def _whole(x: float, name: str) -> int:
+    if x.__class__ is float and not math.isfinite(x):
+        raise ValError(INVALID_ARGUMENT, f"{name} of {x:g}")
+    return math.trunc(x)
+
+
 def _int(x: float) -> float:
-    return float(math.trunc(x))
+    return float(_whole(x, "INT"))
 
 
 def _fract(x: float) -> float:
-    return x - math.trunc(x)
+    return x - _whole(x, "FRACT")
+
+
+def _angle(x: float, name: str) -> float:
+    """An angle in degrees as radians; an infinite angle has no sine."""
+    r = math.radians(x)
+    if math.isinf(r):
+        raise ValError(INVALID_ARGUMENT, f"{name} of {x:g}")
+    return r
+
+
+def _sin(x: float) -> float:
+    return math.sin(_angle(x, "SIN"))
+
+
+def _cos(x: float) -> float:
+    return math.cos(_angle(x, "COS"))
 
 
 def _sign(x: float) -> float:
@@ -154,10 +237,11 @@ def _sign(x: float) -> float:
 
 
 def _tan(x: float) -> float:
-    c = math.cos(math.radians(x))
+    r = _angle(x, "TAN")
+    c = math.cos(r)
     if abs(c) < 1e-15:
         raise ValError(INVALID_ARGUMENT, "TAN of an odd multiple of 90 degrees")
-    return math.tan(math.radians(x))
+    return math.tan(r)
 
 
 def _atan2(y: float, x: float) -> float:
@@ -166,9 +250,19 @@ def _atan2(y: float, x: float) -> float:
     return math.degrees(math.atan2(y, x))
 
 
+def _checked(m: np.ndarray, what: str) -> np.ndarray:
+    """`m`, if every number of it is finite; a location of inf or NaN is *Invalid argument*."""
+    if not np.isfinite(m).all():
+        raise ValError(INVALID_ARGUMENT, f"{what} gives a location that is not finite")
+    return m
+
+
 def _trans(*args: object) -> Transform:
     vals = [real(a) for a in args] + [0.0] * (6 - len(args))
-    return Transform(from_xyzoat(*vals[:6]))
+    for name, v in zip("xyzoat", vals):
+        if not math.isfinite(v):
+            raise ValError(INVALID_ARGUMENT, f"TRANS with {name} = {v:g}, not a finite number")
+    return Transform(_checked(from_xyzoat(*vals[:6]), "TRANS"))
 
 
 def _loc(v: object) -> Transform:
@@ -178,7 +272,10 @@ def _loc(v: object) -> Transform:
 
 
 def compound(a: object, b: object) -> Transform:
-    return _loc(a).compound(_loc(b))
+    ma, mb = _loc(a).matrix, _loc(b).matrix
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported, not warned
+        m = ma @ mb
+    return Transform(_checked(m, "the compound a:b"))
 
 
 def _dx(v: object) -> float:
@@ -194,21 +291,24 @@ def _dz(v: object) -> float:
 
 
 def _distance(a: object, b: object) -> float:
-    return float(np.linalg.norm(_loc(a).matrix[:3, 3] - _loc(b).matrix[:3, 3]))
+    pa, pb = _loc(a).matrix[:3, 3], _loc(b).matrix[:3, 3]
+    return math.hypot(*(float(u) - float(v) for u, v in zip(pa, pb)))  # inf if it overflows
 
 
 def _inverse(v: object) -> Transform:
     m = _loc(v).matrix
     inv = np.eye(4)
     inv[:3, :3] = m[:3, :3].T
-    inv[:3, 3] = -m[:3, :3].T @ m[:3, 3]
-    return Transform(inv)
+    with np.errstate(over="ignore", invalid="ignore"):
+        inv[:3, 3] = -m[:3, :3].T @ m[:3, 3]
+    return Transform(_checked(inv, "INVERSE"))
 
 
 def _shift(v: object, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> Transform:
     m = _loc(v).matrix.copy()
-    m[:3, 3] += (dx, dy, dz)
-    return Transform(m)
+    with np.errstate(over="ignore", invalid="ignore"):
+        m[:3, 3] += (real(dx), real(dy), real(dz))
+    return Transform(_checked(m, "SHIFT"))
 
 
 # name -> (python callable, min args, max args, takes reals) ; the pure functions.
@@ -223,8 +323,8 @@ PURE_FUNCTIONS: dict[str, tuple[object, int, int, bool]] = {
     "sign": (_sign, 1, 1, True),
     "max": (lambda *xs: max(xs), 1, 1_000_000, True),  # of the arguments: MAX(7) is 7
     "min": (lambda *xs: min(xs), 1, 1_000_000, True),
-    "sin": (lambda x: math.sin(math.radians(x)), 1, 1, True),
-    "cos": (lambda x: math.cos(math.radians(x)), 1, 1, True),
+    "sin": (_sin, 1, 1, True),
+    "cos": (_cos, 1, 1, True),
     "tan": (_tan, 1, 1, True),
     "atan2": (_atan2, 2, 2, True),
     "trans": (_trans, 0, 6, False),

@@ -13,12 +13,20 @@ docs/monitor.md describes the commands and the decisions behind them.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
-from pathlib import Path
 from typing import IO
 
-from valemu.controller.terminal import Terminal, TerminalConfig
-from valemu.lang import LoadError, ast, check_module, load_file, parse_source
+from valemu.controller.terminal import Terminal, TerminalConfig, read_line
+from valemu.lang import (
+    Diagnostic,
+    LoadError,
+    ast,
+    check_module,
+    load_source,
+    parse_source,
+    read_program_file,
+)
 from valemu.runtime import Task, Variables
 from valemu.runtime.errors import INVALID_ARGUMENT, ROBOT_NOT_ATTACHED, UNDEFINED_PROGRAM
 
@@ -53,6 +61,9 @@ ACTIVE_PROMPT = "*"
 DO_PROGRAM = (
     "do"  # the name a DO instruction runs under (not a name a file can give: see _do_module)
 )
+
+
+_DIRECTIVE = re.compile(r"\s*(\.program|\.end)", re.IGNORECASE)
 
 
 def resolve_command(word: str) -> str | None:
@@ -91,13 +102,14 @@ def _without_unresolved_calls(diagnostics: list) -> list:
 
 def load_programs(path: str, ranges) -> ast.Module:
     """A program file for the monitor: checked, except CALLs to programs of other files."""
+    text = read_program_file(path)  # read once: a pipe or device is refused, not read forever
     try:
-        return load_file(path, ranges)
+        return load_source(text, path, ranges)
     except LoadError as e:
         kept = _without_unresolved_calls(e.diagnostics)
         if kept or not e.diagnostics:
             raise LoadError(kept or e.diagnostics) from None
-    module, _syntax_ok = parse_source(Path(path).read_text(encoding="utf-8-sig"), path)
+    module, _syntax_ok = parse_source(text, path)
     check_module(module, ranges)  # fills the links; its problems are the ones just dropped
     return module
 
@@ -165,7 +177,7 @@ class Monitor:
             while not self.finished:
                 active = self.job is not None and self.job.state == "running"
                 self.terminal.write(ACTIVE_PROMPT if active else IDLE_PROMPT)
-                line = self.stdin.readline()
+                line = read_line(self.stdin)
                 if not line:
                     break
                 line = line.rstrip("\r\n")
@@ -267,7 +279,7 @@ class Monitor:
         if count.strip():
             try:
                 cycles = int(float(count))
-            except ValueError:
+            except (ValueError, OverflowError):  # not a number, NaN, infinity
                 cycles = 0
             if cycles == 0 or cycles < -1:
                 self.say(INVALID_ARGUMENT)
@@ -316,7 +328,14 @@ class Monitor:
         diagnostics = _without_unresolved_calls(diagnostics)
         if diagnostics:
             raise LoadError(diagnostics)
-        program = module.programs["main"]
+        program = module.programs.get("main")
+        directive = _DIRECTIVE.match(instruction)
+        if program is None or directive is not None:
+            # .PROGRAM and .END are lines of a program file, not instructions DO can run
+            col = len(instruction) - len(instruction.lstrip()) + 1
+            word = directive.group(1).upper() if directive is not None else ".PROGRAM"
+            message = f"{word} is not an instruction (DO runs one instruction)"
+            raise LoadError([Diagnostic("DO", 1, col, message, instruction)])
         return self._module(DO_PROGRAM, program)
 
     def do(self, instruction: str) -> Task | None:

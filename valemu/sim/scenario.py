@@ -11,7 +11,6 @@ format.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field
 
 from valemu.tables import Table, load_toml
