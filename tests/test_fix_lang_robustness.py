@@ -203,11 +203,16 @@ def test_a_file_just_over_10_mb_is_refused(tmp_path):
     assert "file too large" in err and "at most 10 MB" in err
 
 
-def test_a_file_of_exactly_10_mb_is_read(tmp_path):
+def test_a_file_at_the_size_limit_is_read(tmp_path, monkeypatch):
+    """The limit is inclusive; checked at a small limit (parsing 10 MB of lines would take minutes)."""
+    monkeypatch.setattr("valemu.lang.parser.MAX_FILE_BYTES", 4096)
     ok = tmp_path / "ok.v2"
-    ok.write_bytes(b"type 1\n" + b"\n" * (10 * 1024 * 1024 - 7))
+    ok.write_bytes(b"type 1\n" + b"\n" * (4096 - 7))
     rc, _out, err = run_cli("check", ok)
     assert rc == 0, err
+    ok.write_bytes(b"type 1\n" + b"\n" * (4096 - 6))
+    rc, _out, err = run_cli("check", ok)
+    assert rc == 2 and "file too large" in err
 
 
 def test_a_fifo_is_refused_without_blocking(tmp_path):
