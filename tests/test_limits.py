@@ -76,3 +76,9 @@ def test_a_select_line_given_twice_or_shared_with_enable_is_a_bench_error(tmp_pa
 def test_an_absurd_hydraulic_demand_names_demand():
     rc, out, err = run_cli("hydraulic", "--demand", "1e308")
     assert rc == 2 and "--demand" in err and "--duration" not in err, err
+
+
+def test_a_straight_line_to_a_target_far_beyond_any_arm_is_position_out_of_range(tmp_path):
+    rc, out, err, ev = run_program(tmp_path, "draw 1e300\n", "devices/puma560_1dof.toml", "--duration", "1",
+                                   "--input", "1")  # fmt: skip
+    assert rc == 1 and "*Position out of range*" in out and "m away" in err and "Warning" not in err, err

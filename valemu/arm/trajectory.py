@@ -108,6 +108,7 @@ def _path_profile(axes: list[tuple[float, float, float]]) -> TrapezoidProfile:
     return trapezoid_profile(1.0, speed, accel)
 
 
+MAX_PATH_M = 1000.0  # a straight line longer than this is no robot's: refused before it is planned
 MAX_MOTION_TICKS = 100_000  # about 47 minutes at 28 ms: a longer motion is a speed or limit set by mistake
 
 
@@ -191,6 +192,10 @@ def plan_straight(
     p0 = T_start[:3, 3].copy()
     R0 = T_start[:3, :3].copy()
     dp = T_goal[:3, 3] - p0
+    distance_m = math.hypot(*dp.tolist())  # no overflow warning for a target 1e300 away
+    if not distance_m <= MAX_PATH_M:
+        return Trajectory("straight", [], 0.0, 0.0, OutOfRange(
+            f"the target is {distance_m:.4g} m away (a straight line is at most {MAX_PATH_M:g} m)"), tick_s, q0)
     R1 = T_goal[:3, :3]
     w = pin.log3(R0.T @ R1)
     angle = float(np.linalg.norm(w))
