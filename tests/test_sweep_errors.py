@@ -52,3 +52,23 @@ def test_an_error_raised_in_a_worker_comes_back_as_its_message(capfd):
     with pytest.raises(ValemuError, match="has no rig"):
         _run_in_pool(specs, 2)
     _clean(capfd, "")
+
+
+def test_every_kind_of_valemu_error_pickles_back_whole():
+    """A sweep's worker returns its error to the parent by pickling: message, fields and exit code survive."""
+    import pickle
+
+    from valemu.arm.errors import OutOfRange
+    from valemu.bus import FrameError
+    from valemu.errors import ConfigError
+    from valemu.lang import load_source
+
+    try:
+        load_source("goto 10\n", "p.v2")
+    except Exception as e:  # noqa: BLE001 - whatever load_source raises for an undefined label
+        load_error = e
+    for error in (ConfigError("b.toml", "rig.dof", "must be 1 or 3"), FrameError("bad frame", 0x200),
+                  OutOfRange("too far"), load_error):  # fmt: skip
+        back = pickle.loads(pickle.dumps(error))
+        assert type(back) is type(error) and str(back) == str(error) and back.__dict__ == error.__dict__
+        assert back.exit_code == error.exit_code

@@ -13,6 +13,18 @@ class ValemuError(Exception):
 
     exit_code = 2
 
+    def __reduce__(self):
+        # subclasses take their own constructor arguments, so a copy (pickled back from a
+        # sweep's worker process) is rebuilt from the state, not by calling the constructor
+        return (_restore, (type(self), self.args, self.__dict__))
+
+
+def _restore(cls: type, args: tuple, state: dict) -> ValemuError:
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
 
 class ConfigError(ValemuError):
     """A bad bench or scenario file (or a bad value given on the command line)."""

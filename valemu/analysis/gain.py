@@ -53,7 +53,6 @@ import itertools
 import json
 import math
 import os
-import pickle
 import re
 import shutil
 import signal
@@ -478,29 +477,6 @@ def sweep(
     return _run_in_pool(specs, min(jobs, len(specs)))
 
 
-class RunError(ValemuError):
-    """A ValemuError raised in a sweep's worker process, carried back as its message and exit code."""
-
-    def __init__(self, message: str, exit_code: int = 2):
-        super().__init__(message)
-        self.message = message
-        self.exit_code = exit_code
-
-    def __reduce__(self):
-        return (RunError, (self.message, self.exit_code))
-
-
-def _portable(e: ValemuError) -> ValemuError:
-    """`e` if it survives pickling unchanged (a LoadError keeps its own format), else a RunError."""
-    try:
-        back = pickle.loads(pickle.dumps(e))
-        if type(back) is type(e) and str(back) == str(e) and getattr(back, "exit_code", 2) == getattr(e, "exit_code", 2):
-            return e
-    except Exception:  # noqa: BLE001 - ConfigError(file, key, message) does not unpickle
-        pass
-    return RunError(str(e), getattr(e, "exit_code", 2))
-
-
 def _worker_init() -> None:
     """A worker stops quietly: the parent handles Ctrl-C, and SIGTERM (the pool's terminate) just ends it.
 
@@ -515,7 +491,7 @@ def _run_in_worker(spec: RunSpec) -> tuple[bool, Any]:
     try:
         return True, run_one(spec)
     except ValemuError as e:
-        return False, _portable(e)
+        return False, e  # every ValemuError pickles back whole (valemu.errors)
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
@@ -589,7 +565,6 @@ def write_csv(path: str, rows: Sequence[dict], keys: Sequence[str]) -> None:
 __all__ = [
     "DEFAULT_RATE",
     "GainLimit",
-    "RunError",
     "RunSpec",
     "check_spec",
     "classify",
